@@ -1,0 +1,42 @@
+# muscle_cli: every target builds its own virtual environment from pyproject.toml.
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+
+.PHONY: setup test test-all demo bench golden sample clean
+
+setup: $(STAMP)
+
+# Re-installs only when pyproject.toml changed (the stamp is older than it).
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[test]'
+	touch $(STAMP)
+
+# The fast suite (slow tests excluded by pyproject's addopts).
+test: setup
+	$(BIN)/python -m pytest -q
+
+# Everything, slow tests included.
+test-all: setup
+	$(BIN)/python -m pytest -q -m ''
+
+# The sample workflow on the procedural arm; runs the steps that exist so far.
+demo: setup
+	bash pipelines/demo.sh build/arm
+
+bench: setup
+	$(BIN)/python benchmarks/run.py
+
+# Regenerates golden outputs for review (never run by tests).
+golden: setup
+	$(BIN)/python tests/golden/make_golden.py
+
+# Regenerates the committed sample data (deterministic).
+sample: setup
+	$(BIN)/python sample_data/make_arm.py sample_data
+
+clean:
+	rm -rf build .pytest_cache

@@ -1,0 +1,91 @@
+"""The ``muscle`` command: a click group whose subcommands are imported only when run.
+
+``muscle --help`` lists every subcommand from the table below without importing any of them
+(numba, vtk and pyvista stay out of start-up). Errors: `MuscleError` subclasses become one line
+on stderr, ``muscle COMMAND: error: MESSAGE``, and the exit code of the error (2 bad input, 1
+failure while computing); click's own usage errors exit 2.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+import click
+
+from muscle_cli import __version__
+
+# name -> (module, one-line help). Modules define ``command`` (a click.Command).
+COMMANDS: dict[str, tuple[str, str]] = {
+    "check": ("muscle_cli.commands.check", "Validate input files (meshes, cages, constraints, activation, specs)."),
+    "tetra": ("muscle_cli.commands.tetra", "Tet cage, embedded render mesh, fibre field and tendon/belly regions."),
+    "place": ("muscle_cli.commands.place", "Physics-based placement against bones and other muscles."),
+    "brush": ("muscle_cli.commands.brush", "Scripted, deterministic sculpt brush on an OBJ."),
+    "sculpt-resolve": ("muscle_cli.commands.sculpt_resolve", "Stop sculpted vertices at the first collider hit."),
+    "wrap": ("muscle_cli.commands.wrap", "Carry cage nodes and fibres to a new sculpted rest shape."),
+    "simulate": ("muscle_cli.commands.simulate", "Contraction with the transversely isotropic muscle material."),
+    "run": ("muscle_cli.commands.run", "Run a validated YAML pipeline of steps."),
+    "study": ("muscle_cli.commands.study", "Error against run time over solver settings."),
+}
+
+
+class LazyGroup(click.Group):
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return list(COMMANDS)
+
+    def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
+        if name not in COMMANDS:
+            return None
+        module, _ = COMMANDS[name]
+        return importlib.import_module(module).command
+
+    def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        # The one-line help comes from the table, so listing imports nothing.
+        with formatter.section("Commands"):
+            formatter.write_dl([(n, h) for n, (_, h) in COMMANDS.items()])
+
+
+@click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="muscle")
+def cli() -> None:
+    """muscle: simulation-ready FEM muscles from template meshes, in batch.
+
+    Every command reads and writes files (OBJ surfaces, VTU tet cages, JSON constraints and
+    reports); units are SI inside (m, kg, s, Pa), with --units for centimetre scenes.
+    Exit codes: 0 ok, 2 bad usage or input, 1 failure while computing.
+    """
+
+
+def main(argv: list[str] | None = None) -> None:
+    from muscle_cli.errors import MuscleError
+
+    args = sys.argv[1:] if argv is None else argv
+    sub = next((a for a in args if not a.startswith("-")), "")
+    prog = f"muscle {sub}".strip()
+    try:
+        rv = cli.main(args=args, prog_name="muscle", standalone_mode=False)
+    except MuscleError as e:
+        click.echo(f"{prog}: error: {e.message}", err=True)
+        sys.exit(e.exit_code)
+    except click.exceptions.Exit as e:
+        sys.exit(e.exit_code)
+    except click.Abort:
+        click.echo(f"{prog}: aborted", err=True)
+        sys.exit(1)
+    except click.ClickException as e:
+        e.show()
+        sys.exit(e.exit_code)
+    except KeyboardInterrupt:
+        click.echo(f"{prog}: interrupted", err=True)
+        sys.exit(130)
+    except Exception as e:  # a bug: say so in one line, show the traceback only with -v
+        if "-v" in args or "--verbose" in args:
+            raise
+        click.echo(f"{prog}: internal error: {type(e).__name__}: {' '.join(str(e).split())} (rerun with -v for the traceback)",
+                   err=True)
+        sys.exit(1)
+    sys.exit(rv if isinstance(rv, int) else 0)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

@@ -1,0 +1,1 @@
+"""The shared FEM core: numba kernels on plain arrays, assembly, integrators, linear solvers."""

@@ -1,0 +1,1 @@
+"""Geometry on plain arrays: surfaces, selectors, meshing, embedding, BVH, SDF, wrap."""

@@ -1,0 +1,1 @@
+"""File formats and contracts: meshes (OBJ, VTU), constraints, activation, reports, atomic writes."""

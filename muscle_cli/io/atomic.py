@@ -1,0 +1,122 @@
+"""Atomic, non-destructive output.
+
+Every command declares all of its outputs before it computes anything (`Outputs.add`), so an
+existing file without ``--overwrite`` or an output that names an input fails at once, not after a
+ten-minute solve. Each output is written to a temporary file in the same folder (same suffix, so
+format-by-suffix writers still work) and only renamed into place by `Outputs.commit` once every
+output of the step has been written: a failed step leaves no half-written file and the previous
+outputs intact.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import Callable, Iterable
+
+from muscle_cli.errors import InputError
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return a.exists() and b.exists() and os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def check_output_path(path: str | os.PathLike, *, overwrite: bool, inputs: Iterable[str | os.PathLike] = (),
+                      option: str = "--output") -> Path:
+    """Validate an output path: its folder exists (or can be made), it is not an input, and it
+    does not exist unless ``overwrite``. Returns the path as a `Path`."""
+    p = Path(path)
+    for inp in inputs:
+        q = Path(inp)
+        if p.resolve() == q.resolve() or _same_file(p, q):
+            raise InputError(f"{option} {p}: refusing to write over the input file {q}; choose another output path")
+    if p.exists() and p.is_dir():
+        raise InputError(f"{option} {p}: is a folder; expected a file path")
+    if p.exists() and not overwrite:
+        raise InputError(f"{option} {p}: file exists; pass --overwrite to replace it")
+    return p
+
+
+def atomic_write(path: str | os.PathLike, write: Callable[[Path], None]) -> Path:
+    """Call ``write(tmp_path)`` on a temporary file next to ``path`` and rename it into place.
+
+    If ``write`` raises, the temporary file is removed and ``path`` is left as it was.
+    """
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{p.stem}.tmp-", suffix=p.suffix, dir=p.parent)
+    os.close(fd)
+    tmp_path = Path(tmp)
+    try:
+        write(tmp_path)
+        os.replace(tmp_path, p)
+    except BaseException:
+        tmp_path.unlink(missing_ok=True)
+        raise
+    return p
+
+
+class Outputs:
+    """The set of files one step writes, validated up front and committed together.
+
+    >>> outs = Outputs(overwrite=False, inputs=["in.obj"])      # doctest: +SKIP
+    >>> cage = outs.add("out.vtu")                              # checked now
+    >>> outs.write(cage, lambda tmp: write_cage(tmp, data))     # written to a temp file
+    >>> outs.commit()                                           # all renamed into place
+    """
+
+    def __init__(self, *, overwrite: bool, inputs: Iterable[str | os.PathLike] = ()):
+        self.overwrite = overwrite
+        self.inputs = [Path(i) for i in inputs]
+        self._declared: list[Path] = []
+        self._pending: list[tuple[Path, Path]] = []
+
+    def add(self, path: str | os.PathLike | None, option: str = "--output") -> Path | None:
+        if path is None:
+            return None
+        p = check_output_path(path, overwrite=self.overwrite, inputs=self.inputs, option=option)
+        if any(p.resolve() == q.resolve() for q in self._declared):
+            raise InputError(f"{option} {p}: the same file is named as two outputs of this step")
+        self._declared.append(p)
+        return p
+
+    def write(self, path: Path, write: Callable[[Path], None]) -> None:
+        """Write one declared output to a temporary file; it is renamed at `commit`."""
+        p = Path(path)
+        if not any(p.resolve() == q.resolve() for q in self._declared):
+            raise RuntimeError(f"output {p} was not declared with Outputs.add")  # programming error
+        p.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{p.stem}.tmp-", suffix=p.suffix, dir=p.parent)
+        os.close(fd)
+        tmp_path = Path(tmp)
+        try:
+            write(tmp_path)
+        except BaseException:
+            tmp_path.unlink(missing_ok=True)
+            self.discard()
+            raise
+        self._pending.append((tmp_path, p))
+
+    def commit(self) -> list[Path]:
+        done = []
+        for tmp, final in self._pending:
+            os.replace(tmp, final)
+            done.append(final)
+        self._pending.clear()
+        return done
+
+    def discard(self) -> None:
+        for tmp, _ in self._pending:
+            tmp.unlink(missing_ok=True)
+        self._pending.clear()
+
+    def __enter__(self) -> "Outputs":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is not None:
+            self.discard()

@@ -1,0 +1,264 @@
+"""Tet cages as VTU files (DESIGN §4), with the render mesh that is embedded in them.
+
+A cage VTU holds: points = current positions (m); one ``tetra`` block; cell data ``fibre``
+(m,3 unit vectors in the rest frame) and ``region`` (0 belly, 1 tendon); point data ``rest``
+(n,3) when the points are not the rest shape. The embedding of the render mesh (containing tet
+and 4 barycentric weights per render vertex, computed in the rest state) is stored as VTU field
+data ``embed_tet`` / ``embed_weights``; the render mesh itself (the artist's OBJ with its faces,
+UVs and groups, at rest) travels as a sidecar ``NAME.render.obj`` next to ``NAME.vtu``.
+
+meshio reads VTU field data but does not write it, so `write_cage` lets meshio write the file
+and adds the ``<FieldData>`` block in VTK's own compressed binary encoding (the same one meshio
+uses for the other arrays); ParaView and meshio both read it back.
+
+A bare VTU of points and tets from any mesher is a valid cage: fibres none (isotropic), every
+region belly, its boundary surface as the render mesh.
+"""
+
+from __future__ import annotations
+
+import base64
+import zlib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from muscle_cli.errors import InputError
+from muscle_cli.io.obj import ObjMesh, read_obj, units_scale
+
+RESERVED_POINT = {"rest"}
+RESERVED_CELL = {"fibre", "region"}
+
+
+def render_sidecar(path: str | Path) -> Path:
+    """``NAME.vtu`` -> ``NAME.render.obj``, the render mesh travelling with a cage."""
+    p = Path(path)
+    return p.with_name(p.stem + ".render.obj")
+
+
+@dataclass
+class Cage:
+    """A tet cage with its fields.
+
+    points : (n, 3) float64, m, current positions.
+    tets : (m, 4) int64, node indices, positively oriented in the rest shape.
+    rest : (n, 3) float64, m, rest positions, or None when ``points`` is the rest shape.
+    fibre : (m, 3) float64, unit fibre direction per tet in the rest frame, or None (isotropic).
+    region : (m,) int32, 0 belly, 1 tendon.
+    embed_tet : (k,) int64, containing (or nearest) tet of each render vertex, or None.
+    embed_weights : (k, 4) float64, barycentric weights of each render vertex in its tet.
+    render : the render mesh at rest (its ``vertices`` in metres), or None.
+    point_data, cell_data : other arrays carried through unchanged ((n, ...) / (m, ...)).
+    """
+
+    points: np.ndarray
+    tets: np.ndarray
+    rest: np.ndarray | None = None
+    fibre: np.ndarray | None = None
+    region: np.ndarray | None = None
+    embed_tet: np.ndarray | None = None
+    embed_weights: np.ndarray | None = None
+    render: ObjMesh | None = None
+    point_data: dict[str, np.ndarray] = field(default_factory=dict)
+    cell_data: dict[str, np.ndarray] = field(default_factory=dict)
+    path: Path | None = None
+
+    def __post_init__(self) -> None:
+        self.points = np.ascontiguousarray(self.points, dtype=np.float64)
+        self.tets = np.ascontiguousarray(self.tets, dtype=np.int64)
+        if self.region is None:
+            self.region = np.zeros(len(self.tets), dtype=np.int32)
+        self.region = np.asarray(self.region, dtype=np.int32)
+
+    @property
+    def n_nodes(self) -> int:
+        return len(self.points)
+
+    @property
+    def n_tets(self) -> int:
+        return len(self.tets)
+
+    def rest_points(self) -> np.ndarray:
+        """(n, 3) float64 m: the rest shape."""
+        return self.points if self.rest is None else self.rest
+
+    def render_points(self, x: np.ndarray | None = None) -> np.ndarray:
+        """(k, 3) float64 m: render vertices carried by the cage at positions ``x`` (n,3)
+        (default: the current points), through the embedding."""
+        if self.embed_tet is None or self.embed_weights is None:
+            raise ValueError("cage has no embedding")
+        x = self.points if x is None else x
+        return np.einsum("kj,kjd->kd", self.embed_weights, x[self.tets[self.embed_tet]])
+
+
+def tet_signed_volumes(X: np.ndarray, tets: np.ndarray) -> np.ndarray:
+    """(m,) float64 m^3: signed volume of each tet of ``tets`` (m,4) over points ``X`` (n,3)."""
+    a = X[tets[:, 0]]
+    return np.einsum("ij,ij->i", X[tets[:, 1]] - a, np.cross(X[tets[:, 2]] - a, X[tets[:, 3]] - a)) / 6.0
+
+
+def boundary_faces(tets: np.ndarray) -> np.ndarray:
+    """(f, 3) int64: the faces used by exactly one tet, wound outward for positive tets."""
+    # faces of tet (0,1,2,3) wound outward when the tet has positive volume
+    local = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]])
+    faces = tets[:, local].reshape(-1, 3)
+    key = np.sort(faces, axis=1)
+    _, inv, cnt = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    return np.ascontiguousarray(faces[cnt[inv.reshape(-1)] == 1])
+
+
+# --- VTU field data, VTK's compressed binary encoding ---------------------------------------
+_VTK_TYPES = {np.dtype(np.float64): "Float64", np.dtype(np.float32): "Float32",
+              np.dtype(np.int64): "Int64", np.dtype(np.int32): "Int32", np.dtype(np.uint8): "UInt8"}
+
+
+def _field_array_xml(name: str, arr: np.ndarray) -> str:
+    arr = np.ascontiguousarray(arr)
+    if arr.dtype not in _VTK_TYPES:
+        arr = arr.astype(np.float64)
+    ncomp = 1 if arr.ndim == 1 else int(np.prod(arr.shape[1:]))
+    raw = arr.tobytes()
+    block = 32768
+    blocks = [raw[i:i + block] for i in range(0, len(raw), block)] or [b""]
+    comp = [zlib.compress(b) for b in blocks]
+    last = len(blocks[-1])
+    header = np.array([len(blocks), block, last] + [len(c) for c in comp], dtype=np.uint32)
+    payload = base64.b64encode(header.tobytes()).decode() + base64.b64encode(b"".join(comp)).decode()
+    return (f'<DataArray type="{_VTK_TYPES[arr.dtype]}" Name="{name}" NumberOfComponents="{ncomp}" '
+            f'NumberOfTuples="{len(arr)}" format="binary">\n{payload}\n</DataArray>\n')
+
+
+def write_cage(path: str | Path, cage: Cage, units: str = "m", render_path: str | Path | None = None) -> None:
+    """Write ``cage`` as VTU at ``path`` and, when it has a render mesh, the sidecar OBJ at
+    ``render_path`` (default `render_sidecar(path)`). Positions are written in ``units``.
+    Not atomic by itself: commands write through `muscle_cli.io.atomic.Outputs`."""
+    import meshio
+
+    scale = units_scale(units)
+    for nm, arr in (("points", cage.points), ("rest", cage.rest)):
+        if arr is not None and not np.all(np.isfinite(arr)):
+            raise ValueError(f"refusing to write non-finite {nm} to {path}")
+    point_data = dict(cage.point_data)
+    if cage.rest is not None:
+        point_data["rest"] = cage.rest / scale
+    cell_data = {k: [np.asarray(v)] for k, v in cage.cell_data.items()}
+    cell_data["region"] = [np.asarray(cage.region, dtype=np.int32)]
+    if cage.fibre is not None:
+        cell_data["fibre"] = [np.asarray(cage.fibre, dtype=np.float64)]
+    mesh = meshio.Mesh(cage.points / scale, [("tetra", cage.tets)], point_data=point_data, cell_data=cell_data)
+    p = Path(path)
+    meshio.write(p, mesh, file_format="vtu")
+    fields = {}
+    if cage.embed_tet is not None:
+        fields["embed_tet"] = np.asarray(cage.embed_tet, dtype=np.int64)
+        fields["embed_weights"] = np.asarray(cage.embed_weights, dtype=np.float64)
+    if fields:
+        text = p.read_text()
+        tag = "<UnstructuredGrid>"
+        i = text.index(tag) + len(tag)
+        block = "\n<FieldData>\n" + "".join(_field_array_xml(k, v) for k, v in fields.items()) + "</FieldData>"
+        p.write_text(text[:i] + block + text[i:])
+    if cage.render is not None and render_path is not None:
+        Path(render_path).write_text(cage.render.to_text(units), encoding="utf-8", errors="surrogateescape")
+
+
+def read_cage(path: str | Path, units: str = "m", *, with_render: bool = True) -> Cage:
+    """Read a cage VTU (any VTU/VTK/MSH with tetra cells) and its render sidecar if present.
+
+    Raises `InputError` naming the file and the field for: a missing file, no tetra cells,
+    non-finite coordinates, tets referencing missing nodes, degenerate or mixed-orientation
+    rest tets, or fields of the wrong shape. A cage whose tets are all negatively oriented
+    (another mesher's convention) is reoriented.
+    """
+    import meshio
+
+    p = Path(path)
+    scale = units_scale(units)
+    if not p.is_file():
+        raise InputError(f"{p}: no such file")
+    try:
+        m = meshio.read(p)
+    except Exception as e:  # meshio raises many types; all mean "not a readable mesh"
+        raise InputError(f"{p}: cannot read as a tet mesh ({type(e).__name__}: {' '.join(str(e).split())[:200]})") from None
+    blocks = [i for i, c in enumerate(m.cells) if c.type == "tetra"]
+    if not blocks:
+        kinds = sorted({c.type for c in m.cells}) or ["none"]
+        raise InputError(f"{p}: no tetra cells (found {', '.join(kinds)}); expected a tet mesh")
+    if len(m.points) == 0:
+        raise InputError(f"{p}: empty mesh (no points)")
+    pts = np.asarray(m.points, dtype=np.float64)
+    if pts.shape[1] != 3:
+        raise InputError(f"{p}: points have {pts.shape[1]} coordinates; expected 3")
+    bad = ~np.all(np.isfinite(pts), axis=1)
+    if bad.any():
+        raise InputError(f"{p}: point {int(np.flatnonzero(bad)[0])} has a non-finite coordinate; expected finite numbers")
+    tets = np.concatenate([m.cells[i].data for i in blocks]).astype(np.int64)
+    if tets.min() < 0 or tets.max() >= len(pts):
+        raise InputError(f"{p}: a tet references node {int(tets.max())} but the mesh has {len(pts)} points")
+
+    def cell_field(name: str):
+        if name not in m.cell_data:
+            return None
+        return np.concatenate([np.asarray(m.cell_data[name][i]) for i in blocks])
+
+    rest = None
+    if "rest" in m.point_data:
+        rest = np.asarray(m.point_data["rest"], dtype=np.float64)
+        if rest.shape != pts.shape:
+            raise InputError(f"{p}: point data 'rest' has shape {rest.shape}; expected {pts.shape}")
+        if not np.all(np.isfinite(rest)):
+            raise InputError(f"{p}: point data 'rest' has non-finite values")
+        rest = rest * scale
+    fibre = cell_field("fibre")
+    if fibre is not None:
+        fibre = np.asarray(fibre, dtype=np.float64)
+        if fibre.shape != (len(tets), 3):
+            raise InputError(f"{p}: cell data 'fibre' has shape {fibre.shape}; expected ({len(tets)}, 3)")
+        nrm = np.linalg.norm(fibre, axis=1)
+        if not np.all(np.isfinite(nrm)) or np.any(np.abs(nrm - 1) > 1e-6):
+            i = int(np.flatnonzero(~(np.abs(nrm - 1) <= 1e-6))[0])
+            raise InputError(f"{p}: cell data 'fibre' of tet {i} has length {nrm[i]:.6g}; expected unit vectors")
+    region = cell_field("region")
+    if region is not None:
+        region = np.asarray(region).reshape(-1)
+        if not np.all(np.isin(region, (0, 1))):
+            raise InputError(f"{p}: cell data 'region' must be 0 (belly) or 1 (tendon); found {sorted(set(np.unique(region).tolist()) - {0, 1})[:5]}")
+    X = pts * scale if rest is None else rest
+    vol = tet_signed_volumes(X, tets)
+    diag = float(np.linalg.norm(np.ptp(X, axis=0)))
+    tiny = np.abs(vol) <= 1e-15 * diag ** 3
+    if tiny.any():
+        raise InputError(f"{p}: {int(tiny.sum())} degenerate (zero-volume) rest tet(s), first is tet {int(np.flatnonzero(tiny)[0])}; expected tets with volume")
+    neg = vol < 0
+    if neg.all():
+        tets = tets[:, [0, 2, 1, 3]]
+    elif neg.any():
+        raise InputError(
+            f"{p}: {int(neg.sum())} of {len(tets)} rest tets are inverted (first is tet {int(np.flatnonzero(neg)[0])}); "
+            "expected consistently oriented tets")
+
+    point_data = {k: np.asarray(v) for k, v in m.point_data.items() if k not in RESERVED_POINT}
+    cell_data = {}
+    for k in m.cell_data:
+        if k not in RESERVED_CELL:
+            cell_data[k] = np.concatenate([np.asarray(m.cell_data[k][i]) for i in blocks])
+    cage = Cage(pts * scale, tets, rest=rest, fibre=fibre, region=region,
+                point_data=point_data, cell_data=cell_data, path=p)
+
+    et = m.field_data.get("embed_tet")
+    ew = m.field_data.get("embed_weights")
+    side = render_sidecar(p)
+    if et is not None and ew is not None and with_render and side.is_file():
+        et = np.asarray(et, dtype=np.int64).reshape(-1)
+        ew = np.asarray(ew, dtype=np.float64).reshape(-1, 4)
+        if len(et) != len(ew):
+            raise InputError(f"{p}: field data 'embed_tet' has {len(et)} entries but 'embed_weights' {len(ew)}")
+        if len(et) and (et.min() < 0 or et.max() >= len(tets)):
+            raise InputError(f"{p}: field data 'embed_tet' references tet {int(et.max())} but the cage has {len(tets)}")
+        render = read_obj(side, units=units)
+        if len(render.vertices) != len(et):
+            raise InputError(f"{side}: has {len(render.vertices)} vertices but {p} embeds {len(et)}; the sidecar belongs to another cage")
+        cage.embed_tet, cage.embed_weights, cage.render = et, ew, render
+    return cage
+

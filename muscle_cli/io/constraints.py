@@ -1,0 +1,288 @@
+"""The constraints file (DESIGN §4, ``"version": 1``) as validated dataclasses.
+
+```json
+{"version": 1, "units": "m",
+ "constraints": [
+  {"name": "origin", "type": "hard", "select": {"box": {"min": [-1,-1,-1], "max": [1,1,0.01]}}},
+  {"name": "insertion", "type": "hard", "select": {"sphere": {"center": [0,0,0.3], "radius": 0.01}},
+   "pivot": [0,0,0.3],
+   "keys": [{"time": 0.0, "translate": [0,0,0], "rotate": [0,0,0]},
+            {"time": 0.5, "translate": [0.03,0,0], "rotate": [0,0,20]}]},
+  {"name": "fascia", "type": "soft", "select": {"near": {"mesh": "brachialis.obj", "distance": 0.002}},
+   "stiffness": 1000.0},
+  {"name": "glide", "type": "sliding", "select": {"near": {"mesh": "humerus.obj", "distance": 0.003}},
+   "surface": "humerus.obj", "stiffness": 5000.0}]}
+```
+
+Lengths (box, sphere, pivot, translate, distance) are in the file's ``units`` (default ``m``) and
+converted to metres on load; stiffness is in N/m. ``muscle`` (optional) names the cage a
+constraint applies to (the cage file's stem), for scenes with several muscles. ``keys`` form a
+6-DOF manipulator about ``pivot`` (default: the centroid of the selected nodes at the start):
+``translate`` in length units, ``rotate`` as XYZ Euler angles in degrees (extrinsic x, then y,
+then z: Maya's default ``xyz`` rotate order) or ``quat`` [w, x, y, z]; translation interpolated
+linearly and rotation by slerp between keys, the first key held before it and the last after it;
+no keys means fixed. Paths resolve relative to the file.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from muscle_cli.io.obj import UNITS
+from muscle_cli.io.validate import Doc, check_version, load_json
+
+TYPES = ("hard", "soft", "sliding")
+SELECTOR_KINDS = ("box", "sphere", "nodes", "near", "all", "any")
+
+
+@dataclass
+class Selector:
+    """A geometric node selector. ``kind`` is one of SELECTOR_KINDS.
+
+    box: ``lo``, ``hi`` (3,) m; sphere: ``center`` (3,) m, ``radius`` m; nodes: ``nodes`` (k,)
+    int64; near: ``mesh`` path, ``distance`` m; all/any: ``children``.
+    """
+
+    kind: str
+    where: str
+    lo: np.ndarray | None = None
+    hi: np.ndarray | None = None
+    center: np.ndarray | None = None
+    radius: float = 0.0
+    nodes: np.ndarray | None = None
+    mesh: Path | None = None
+    distance: float = 0.0
+    children: list["Selector"] = field(default_factory=list)
+
+    def describe(self) -> str:
+        if self.kind in ("all", "any"):
+            return f"{self.kind}(" + ", ".join(c.describe() for c in self.children) + ")"
+        if self.kind == "box":
+            return f"box({np.round(self.lo, 6).tolist()}..{np.round(self.hi, 6).tolist()})"
+        if self.kind == "sphere":
+            return f"sphere({np.round(self.center, 6).tolist()}, r={self.radius:g})"
+        if self.kind == "nodes":
+            return f"nodes({len(self.nodes)})"
+        return f"near({self.mesh.name}, {self.distance:g})"
+
+
+@dataclass
+class Key:
+    """One manipulator key: ``time`` s, ``translate`` (3,) m, ``quat`` (4,) unit [w, x, y, z]."""
+
+    time: float
+    translate: np.ndarray
+    quat: np.ndarray
+
+
+@dataclass
+class Constraint:
+    name: str
+    type: str
+    select: Selector
+    where: str
+    muscle: str | None = None
+    pivot: np.ndarray | None = None
+    keys: list[Key] = field(default_factory=list)
+    stiffness: float = 0.0
+    surface: Path | None = None
+
+    @property
+    def moving(self) -> bool:
+        return len(self.keys) > 0
+
+
+@dataclass
+class ConstraintSet:
+    path: Path
+    constraints: list[Constraint]
+    units: str = "m"
+
+    def for_muscle(self, name: str) -> list[Constraint]:
+        """The constraints that apply to the cage named ``name`` (those without ``muscle`` too)."""
+        return [c for c in self.constraints if c.muscle is None or c.muscle == name]
+
+    def files(self) -> list[Path]:
+        """Every mesh file the constraints refer to (for hashing and checks)."""
+        out: list[Path] = []
+
+        def walk(s: Selector):
+            if s.mesh is not None:
+                out.append(s.mesh)
+            for ch in s.children:
+                walk(ch)
+
+        for c in self.constraints:
+            walk(c.select)
+            if c.surface is not None:
+                out.append(c.surface)
+        return sorted(set(out))
+
+
+def euler_xyz_to_quat(deg: np.ndarray) -> np.ndarray:
+    """XYZ Euler angles (3,) in degrees (extrinsic x, y, z) -> unit quaternion [w, x, y, z]."""
+    hx, hy, hz = np.radians(deg) / 2.0
+    qx = np.array([np.cos(hx), np.sin(hx), 0, 0])
+    qy = np.array([np.cos(hy), 0, np.sin(hy), 0])
+    qz = np.array([np.cos(hz), 0, 0, np.sin(hz)])
+    return quat_mul(qz, quat_mul(qy, qx))  # R = Rz Ry Rx
+
+
+def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    w1, x1, y1, z1 = a
+    w2, x2, y2, z2 = b
+    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+                     w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+                     w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
+
+
+def quat_to_matrix(q: np.ndarray) -> np.ndarray:
+    """Unit quaternion [w, x, y, z] -> (3,3) rotation matrix."""
+    w, x, y, z = q
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+def slerp(q0: np.ndarray, q1: np.ndarray, s: float) -> np.ndarray:
+    """Shortest-arc spherical interpolation of unit quaternions, ``s`` in [0, 1]."""
+    d = float(q0 @ q1)
+    if d < 0:
+        q1, d = -q1, -d
+    if d > 0.9995:  # nearly parallel: normalised lerp is exact to round-off here
+        q = q0 + s * (q1 - q0)
+        return q / np.linalg.norm(q)
+    th = np.arccos(d)
+    return (np.sin((1 - s) * th) * q0 + np.sin(s * th) * q1) / np.sin(th)
+
+
+def manipulator_pose(keys: list[Key], t: float) -> tuple[np.ndarray, np.ndarray]:
+    """Rotation (3,3) and translation (3,) m of a keyed manipulator at time ``t`` s."""
+    if not keys:
+        return np.eye(3), np.zeros(3)
+    if t <= keys[0].time:
+        k = keys[0]
+        return quat_to_matrix(k.quat), k.translate.copy()
+    if t >= keys[-1].time:
+        k = keys[-1]
+        return quat_to_matrix(k.quat), k.translate.copy()
+    i = int(np.searchsorted([k.time for k in keys], t, side="right")) - 1
+    a, b = keys[i], keys[i + 1]
+    s = (t - a.time) / (b.time - a.time)
+    return quat_to_matrix(slerp(a.quat, b.quat, s)), a.translate + s * (b.translate - a.translate)
+
+
+def apply_pose(X0: np.ndarray, pivot: np.ndarray, R: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """Positions (k,3) m of points that were at ``X0`` (k,3) m, moved by rotation ``R`` about
+    ``pivot`` (3,) m and translation ``T`` (3,) m."""
+    return pivot + T + (X0 - pivot) @ R.T
+
+
+# --- parsing ------------------------------------------------------------------------------
+def _selector(doc: Doc, v, where: str, scale: float) -> Selector:
+    doc.obj(v, where, optional=SELECTOR_KINDS)
+    if len(v) != 1:
+        raise doc.fail(where, f"expected exactly one of {', '.join(SELECTOR_KINDS)}, got {len(v)} keys")
+    kind = next(iter(v))
+    w = f"{where}.{kind}"
+    body = v[kind]
+    if kind == "box":
+        doc.obj(body, w, required=("min", "max"))
+        lo = doc.vector(body["min"], f"{w}.min") * scale
+        hi = doc.vector(body["max"], f"{w}.max") * scale
+        if np.any(lo > hi):
+            raise doc.fail(w, f"expected min <= max on every axis, got min {body['min']} max {body['max']}")
+        return Selector("box", w, lo=lo, hi=hi)
+    if kind == "sphere":
+        doc.obj(body, w, required=("center", "radius"))
+        return Selector("sphere", w, center=doc.vector(body["center"], f"{w}.center") * scale,
+                        radius=doc.number(body["radius"], f"{w}.radius", min=0, strict_min=True) * scale)
+    if kind == "nodes":
+        doc.list(body, w, nonempty=True)
+        return Selector("nodes", w, nodes=np.array([doc.integer(x, f"{w}[{i}]", min=0) for i, x in enumerate(body)], dtype=np.int64))
+    if kind == "near":
+        doc.obj(body, w, required=("mesh", "distance"))
+        return Selector("near", w, mesh=doc.file(body["mesh"], f"{w}.mesh"),
+                        distance=doc.number(body["distance"], f"{w}.distance", min=0) * scale)
+    doc.list(body, w, nonempty=True)
+    return Selector(kind, w, children=[_selector(doc, c, f"{w}[{i}]", scale) for i, c in enumerate(body)])
+
+
+def _keys(doc: Doc, v, where: str, scale: float) -> list[Key]:
+    doc.list(v, where, nonempty=True)
+    keys = []
+    for i, k in enumerate(v):
+        w = f"{where}[{i}]"
+        doc.obj(k, w, required=("time",), optional=("translate", "rotate", "quat"))
+        t = doc.number(k["time"], f"{w}.time")
+        tr = doc.vector(k["translate"], f"{w}.translate") * scale if "translate" in k else np.zeros(3)
+        if "rotate" in k and "quat" in k:
+            raise doc.fail(w, "expected either rotate or quat, not both")
+        if "quat" in k:
+            q = doc.vector(k["quat"], f"{w}.quat", 4)
+            n = np.linalg.norm(q)
+            if n < 1e-12:
+                raise doc.fail(f"{w}.quat", "expected a non-zero quaternion [w, x, y, z]")
+            q = q / n
+        elif "rotate" in k:
+            q = euler_xyz_to_quat(doc.vector(k["rotate"], f"{w}.rotate"))
+        else:
+            q = np.array([1.0, 0, 0, 0])
+        if keys and t <= keys[-1].time:
+            raise doc.fail(f"{w}.time", f"keys must increase in time: {t:g} s follows {keys[-1].time:g} s")
+        keys.append(Key(t, tr, q))
+    return keys
+
+
+def parse_constraints(data, path: str | Path) -> ConstraintSet:
+    """Validate a parsed constraints document; `InputError` naming the JSON path on failure."""
+    doc = Doc(path)
+    doc.obj(data, "", required=("version", "constraints"), optional=("units", "comment"))
+    check_version(doc, data)
+    units = doc.string(data.get("units", "m"), "units", choices=tuple(UNITS))
+    scale = UNITS[units]
+    items = doc.list(data["constraints"], "constraints")
+    out: list[Constraint] = []
+    names: set[str] = set()
+    for i, c in enumerate(items):
+        w = f"constraints[{i}]"
+        doc.obj(c, w, required=("type", "select"),
+                optional=("name", "muscle", "pivot", "keys", "stiffness", "surface", "comment"))
+        name = doc.string(c["name"], f"{w}.name") if "name" in c else w
+        if name in names:
+            raise doc.fail(f"{w}.name", f"duplicate constraint name {name!r}")
+        names.add(name)
+        ctype = doc.string(c["type"], f"{w}.type", choices=TYPES)
+        sel = _selector(doc, c["select"], f"{w}.select", scale)
+        con = Constraint(name=name, type=ctype, select=sel, where=w)
+        if "muscle" in c:
+            con.muscle = doc.string(c["muscle"], f"{w}.muscle")
+        if "pivot" in c:
+            con.pivot = doc.vector(c["pivot"], f"{w}.pivot") * scale
+        if "keys" in c:
+            con.keys = _keys(doc, c["keys"], f"{w}.keys", scale)
+        if ctype == "hard":
+            for k in ("stiffness", "surface"):
+                if k in c:
+                    raise doc.fail(f"{w}.{k}", "a hard constraint takes no " + k + " (its nodes follow the manipulator exactly)")
+        else:
+            if "stiffness" not in c:
+                raise doc.fail(f"{w}.stiffness", f"missing required key (a {ctype} constraint needs a stiffness in N/m)")
+            con.stiffness = doc.number(c["stiffness"], f"{w}.stiffness", min=0, strict_min=True)
+        if ctype == "sliding":
+            if "surface" not in c:
+                raise doc.fail(f"{w}.surface", "missing required key (a sliding constraint slides on a surface mesh)")
+            con.surface = doc.file(c["surface"], f"{w}.surface")
+        elif "surface" in c:
+            raise doc.fail(f"{w}.surface", f"only sliding constraints take a surface, this one is {ctype}")
+        out.append(con)
+    return ConstraintSet(Path(path), out, units)
+
+
+def read_constraints(path: str | Path) -> ConstraintSet:
+    """Read and validate a constraints JSON file."""
+    return parse_constraints(load_json(path), path)

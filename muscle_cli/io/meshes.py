@@ -1,0 +1,78 @@
+"""Mesh files by suffix (a small registry, after meshio's ``_helpers``): surfaces and tet cages.
+
+Surfaces: ``.obj`` is read and written by our own OBJ code (it keeps the artist's faces, UVs,
+groups and vertex order); ``.stl``, ``.ply`` and ``.off`` go through meshio as plain triangles.
+Cages: ``.vtu`` (our contract, see `muscle_cli.io.cage`); ``.vtk`` and ``.msh`` are read as bare
+cages through meshio.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from muscle_cli.errors import InputError
+from muscle_cli.io.obj import ObjMesh, read_obj, units_scale
+
+SURFACE_FORMATS = {".obj": "Wavefront OBJ", ".stl": "STL", ".ply": "PLY", ".off": "OFF"}
+CAGE_FORMATS = {".vtu": "VTK XML unstructured grid", ".vtk": "legacy VTK", ".msh": "Gmsh"}
+
+
+def check_suffix(path: str | Path, formats: dict[str, str], what: str) -> str:
+    """The lower-case suffix of ``path`` if it is one of ``formats``, else `InputError` listing them."""
+    suf = Path(path).suffix.lower()
+    if suf not in formats:
+        known = ", ".join(f"{k} ({v})" for k, v in formats.items())
+        raise InputError(f"{path}: unknown {what} file suffix {suf or '(none)'!r}; known: {known}")
+    return suf
+
+
+def read_surface(path: str | Path, units: str = "m", *, closed: bool = True, what: str = "surface") -> ObjMesh:
+    """Read a surface mesh and validate it (`validate_surface`): finite, non-degenerate and, when
+    ``closed``, watertight, manifold, consistently and outwardly oriented."""
+    from muscle_cli.geometry.surface import validate_surface
+
+    p = Path(path)
+    suf = check_suffix(p, SURFACE_FORMATS, what)
+    if not p.is_file():
+        raise InputError(f"{p}: no such file")
+    if suf == ".obj":
+        mesh = read_obj(p, units)
+    else:
+        import meshio
+
+        try:
+            m = meshio.read(p)
+        except Exception as e:
+            raise InputError(f"{p}: cannot read as {SURFACE_FORMATS[suf]} ({type(e).__name__}: {' '.join(str(e).split())[:200]})") from None
+        tris = [c.data for c in m.cells if c.type == "triangle"]
+        if len(m.points) == 0 or not tris:
+            raise InputError(f"{p}: empty mesh (no {'points' if len(m.points) == 0 else 'triangles'})")
+        V = np.asarray(m.points, dtype=np.float64)[:, :3] * units_scale(units)
+        mesh = ObjMesh.from_triangles(V, np.concatenate(tris), units=units)
+        mesh.path = p
+    validate_surface(mesh.vertices, mesh.triangles, str(p), closed=closed, face_of_triangle=mesh.triangle_face)
+    return mesh
+
+
+def write_surface(path: str | Path, mesh: ObjMesh, units: str | None = None) -> None:
+    """Write a surface by suffix (OBJ keeps the source file's layout). Not atomic by itself."""
+    p = Path(path)
+    suf = check_suffix(p, SURFACE_FORMATS, "surface")
+    if suf == ".obj":
+        p.write_text(mesh.to_text(units), encoding="utf-8", errors="surrogateescape")
+        return
+    import meshio
+
+    scale = units_scale(units or mesh.units)
+    meshio.write(p, meshio.Mesh(mesh.vertices / scale, [("triangle", mesh.triangles)]),
+                 file_format={".stl": "stl", ".ply": "ply", ".off": "off"}[suf])
+
+
+def read_cage_file(path: str | Path, units: str = "m"):
+    """Read a tet cage by suffix (see `muscle_cli.io.cage.read_cage`)."""
+    from muscle_cli.io.cage import read_cage
+
+    check_suffix(path, CAGE_FORMATS, "tet cage")
+    return read_cage(path, units)
