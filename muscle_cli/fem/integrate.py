@@ -1,0 +1,468 @@
+"""Implicit time stepping shared by `place` and `simulate` (DESIGN §5, REFERENCES "Time integration").
+
+Backward Euler as the minimisation of the incremental potential (Gast & Schroeder 2014)::
+
+    E(x) = |x - x_tilde|^2_M / (2 h^2) + alpha/(2h) |x - x_n|^2_M + beta/(2h) (x - x_n)^T K_n (x - x_n)
+           + Psi(x) - f_ext . x + sum of terms (soft, sliding, contact)
+    x_tilde = x_n + h v_n,   v_{n+1} = (x_{n+1} - x_n) / h,
+
+with Rayleigh damping ``D = alpha M + beta K_n`` (its Hessian lagged at the step's start), hard
+DOFs set to the manipulators' positions at ``t_{n+1}`` and eliminated. Quasistatic drops the
+inertia and damping terms.
+
+Each step starts with the *linearised* step from ``x_n`` with the hard DOFs' motion prescribed::
+
+    H_ff dx_f = -g_f(x_n) - H_fc dx_c,    H = (1/h^2 + alpha/h) M + (1 + beta/h) K_n + blocks,
+
+which for ``newton=1`` with the exact (unprojected) tangent is VEGA's
+``ImplicitBackwardEulerSparse`` step ``(M + h D + h^2 K) dv = h (f_ext - f_int - D v_n - h K v_n)``
+(multiply through by h^2 with ``dx = h (v_n + dv)``). With ``newton > 1`` the step continues
+with Newton iterations on E: per-element PSD-projected Hessians, an Armijo backtracking line search,
+and the scale-free stop ``max |dx| < tol * L * h`` (``L`` the rest bounding-box diagonal; ``h``
+replaced by 1 s when quasistatic). A step that produces non-finite values, fails the line search
+or hits the iteration cap is retried with halved time steps (``max_halvings`` levels); only a
+non-finite state is fatal (`SolverError`), an unconverged one is reported.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Protocol
+
+import numpy as np
+
+from muscle_cli.errors import ComputeError
+from muscle_cli.fem import assembly as A
+from muscle_cli.fem import kernels as K
+from muscle_cli.fem.linsolve import LinearSolver
+
+
+# Below this many elements numba's thread pool costs more than it saves (measured: ~3 ms of
+# overhead per parallel call against ~20 us of work for 144 tets); see benchmarks/RESULTS.md.
+PARALLEL_MIN_ELEMENTS = 4000
+
+
+class SolverError(ComputeError):
+    """The solver produced a non-finite state or could not take a step at all."""
+
+
+@dataclass
+class ElementGroup:
+    """Elements ``[lo, hi)`` of the combined tet array sharing one material.
+
+    params (hi-lo, NP) float64; fibre (hi-lo, 3) unit or None; activation: a float in [0, 1] or a
+    callable ``t -> (hi-lo,) float64`` (muscle activation per element at time t)."""
+
+    lo: int
+    hi: int
+    mat_id: int
+    params: np.ndarray
+    fibre: np.ndarray | None = None
+    activation: float | Callable[[float], np.ndarray] = 0.0
+
+
+class Term(Protocol):
+    """An extra energy term on node positions (soft/sliding constraints, contact).
+
+    ``begin_iteration(x, t)`` refreshes whatever is held fixed within one Newton iteration
+    (closest points, active contact sets). ``energy(x)`` (J) must be consistent with what
+    ``add`` differentiates. ``add(x, grad, node_blocks, tet_blocks)`` adds its gradient into
+    ``grad`` (n,3) N, its per-node 3x3 Hessian blocks into ``node_blocks`` (n,3,3) N/m, and
+    returns a list of (tet indices (k,), 12x12 blocks (k,12,12)) for couplings inside tets, and
+    its energy."""
+
+    name: str
+
+    def begin_iteration(self, x: np.ndarray, t: float) -> None: ...
+
+    def energy(self, x: np.ndarray) -> float: ...
+
+    def add(self, x: np.ndarray, grad: np.ndarray, node_blocks: np.ndarray) -> tuple[float, list]: ...
+
+
+@dataclass
+class SolverOptions:
+    dt: float = 0.01
+    newton: int = 10              # max iterations per step (1: VEGA's linearised step)
+    tol: float = 1e-5             # stop when max|dx| < tol * L * h
+    quasistatic: bool = False
+    damping_mass: float = 0.0     # alpha, 1/s
+    damping_stiffness: float = 0.0  # beta, s
+    gravity: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    mass: str = "lumped"          # or "consistent"
+    project: bool | None = None   # PSD projection; None: off for newton=1 (VEGA), on otherwise
+    line_search: bool | None = None  # None: off for newton=1, on otherwise
+    max_halvings: int = 3         # substep levels on failure (up to 2^3 substeps)
+    linear_solver: str = "auto"
+    parallel: bool = True
+
+
+@dataclass
+class StepStats:
+    time: float
+    iterations: int
+    converged: bool
+    step_norm: float              # last Newton step max|dx| relative to L (a-posteriori indicator)
+    residual: float               # max |free gradient| of E, N
+    energy: float                 # E at the end of the step, J
+    elastic_energy: float         # Psi, J
+    kinetic_energy: float         # 1/2 v^T M v, J
+    inverted: int                 # elements with det F <= 0
+    substeps: int
+    line_search_cuts: int
+    phases: dict = field(default_factory=dict)
+
+
+class Solver:
+    """Backward Euler / quasistatic solver for one combined tet mesh.
+
+    Parameters
+    ----------
+    X : (n, 3) float64, m, rest positions.
+    tets : (m, 4) int64, positively oriented at rest.
+    groups : element groups covering ``[0, m)`` in order, one material each.
+    density : (m,) float64 kg/m^3 or float.
+    hard_nodes : (h,) int64, nodes driven by ``hard_targets(t) -> (h, 3)``.
+    terms : extra energy terms (soft, sliding, contact).
+    f_ext : (n, 3) float64 N, constant external nodal forces (gravity is added from options).
+    x0, v0 : (n, 3) initial positions (default rest) and velocities (default 0).
+    """
+
+    def __init__(self, X, tets, groups: list[ElementGroup], density, opts: SolverOptions,
+                 hard_nodes=None, hard_targets: Callable[[float], np.ndarray] | None = None,
+                 terms: list | None = None, f_ext=None, x0=None, v0=None, t0: float = 0.0):
+        from muscle_cli.fem.materials import consistent_mass_elements, lumped_mass, rest_state
+
+        self.X = np.ascontiguousarray(X, dtype=np.float64)
+        self.tets = np.ascontiguousarray(tets, dtype=np.int64)
+        self.n = len(self.X)
+        self.m = len(self.tets)
+        self.opts = opts
+        if not (opts.dt > 0 and math.isfinite(opts.dt)):
+            raise ValueError(f"dt: expected a positive time step, got {opts.dt}")
+        if opts.newton < 1:
+            raise ValueError(f"newton: expected at least 1 iteration, got {opts.newton}")
+        self.groups = groups
+        pos = 0
+        for g in groups:
+            if g.lo != pos or g.hi <= g.lo:
+                raise ValueError("element groups must cover the tets contiguously in order")
+            pos = g.hi
+        if pos != self.m:
+            raise ValueError(f"element groups cover {pos} of {self.m} tets")
+        self.Dm_inv, self.vol = rest_state(self.X, self.tets)
+        self.L = float(np.linalg.norm(np.ptp(self.X, axis=0)))
+        self.project = (opts.newton > 1) if opts.project is None else bool(opts.project)
+        self.line_search = (opts.newton > 1) if opts.line_search is None else bool(opts.line_search)
+
+        hard = np.zeros(0, dtype=np.int64) if hard_nodes is None else np.asarray(hard_nodes, dtype=np.int64)
+        used = np.zeros(self.n, dtype=bool)
+        used[self.tets.ravel()] = True
+        unused = np.flatnonzero(~used)          # nodes in no tet carry no mass: keep them fixed
+        self.hard_nodes = hard
+        self.hard_targets = hard_targets
+        fixed_nodes = np.union1d(hard, unused)
+        fixed_dofs = (3 * fixed_nodes[:, None] + np.arange(3)).ravel()
+        self.full = A.build_pattern(self.tets, self.n)
+        self.red = A.build_pattern(self.tets, self.n, fixed_dofs)
+        self.free = self.red.free                # full DOF ids of the unknowns
+        self.nf = len(self.free)
+        self.node_map = self._node_block_map(self.red)
+
+        # mass
+        rho = density
+        self.lumped = opts.mass == "lumped"
+        if self.lumped:
+            self.mass_nodes = lumped_mass(self.tets, self.vol, rho, self.n)
+            self.mass_dof = np.repeat(self.mass_nodes, 3)
+            self.M_full = None
+        elif opts.mass == "consistent":
+            Me = consistent_mass_elements(self.vol, rho)
+            self.M_full = A.to_csr(self.full, A.fill(self.full, Me))
+            self._M_red_data = A.fill(self.red, Me)
+            self.mass_nodes = lumped_mass(self.tets, self.vol, rho, self.n)
+            self.mass_dof = None
+        else:
+            raise ValueError(f"mass: expected 'lumped' or 'consistent', got {opts.mass!r}")
+        self.f_ext = np.zeros((self.n, 3)) if f_ext is None else np.array(f_ext, dtype=np.float64)
+        g = np.asarray(opts.gravity, dtype=np.float64)
+        if np.any(g != 0):
+            self.f_ext = self.f_ext + self.mass_nodes[:, None] * g[None, :]
+        self.terms = list(terms or [])
+        self.x = self.X.copy() if x0 is None else np.array(x0, dtype=np.float64)
+        self.v = np.zeros((self.n, 3)) if v0 is None else np.array(v0, dtype=np.float64)
+        self.t = float(t0)
+        self.solver = LinearSolver(opts.linear_solver, self.red.indptr, self.red.indices, self.nf)
+        self.parallel = bool(opts.parallel) and self.m >= PARALLEL_MIN_ELEMENTS
+        # work arrays
+        self._psi = np.empty(self.m)
+        self._grad_e = np.empty((self.m, 12))
+        self._hess_e = np.empty((self.m, 12, 12))
+        self._Kn_full = np.empty(self.full.nnz)
+        self._Kn_red = np.empty(self.red.nnz)
+        self._H = np.empty(self.red.nnz)
+        self.phase = {"elements": 0.0, "assembly": 0.0, "solve": 0.0, "terms": 0.0}
+
+    # -- helpers -------------------------------------------------------------------------
+    def _node_block_map(self, pat) -> np.ndarray:
+        """(n,3,3) int64: CSR data index of each node's own 3x3 block (-1 for fixed DOFs); every
+        node block appears in the scatter map of each tet that contains the node."""
+        nm = np.full((pat.n_nodes, 3, 3), -1, dtype=np.int64)
+        for a in range(4):
+            nm[self.tets[:, a]] = pat.scatter[:, 3 * a:3 * a + 3, 3 * a:3 * a + 3]
+        return nm
+
+    def _activation(self, g: ElementGroup, t: float) -> np.ndarray | float:
+        return g.activation(t) if callable(g.activation) else g.activation
+
+    def _elements(self, x, t, want_h, project):
+        t0 = time.perf_counter()
+        for g in self.groups:
+            sl = slice(g.lo, g.hi)
+            out = (self._psi[sl], self._grad_e[sl], self._hess_e[sl] if want_h else None)
+            K.element_terms(x, self.tets[sl], self.Dm_inv[sl], self.vol[sl], g.mat_id, g.params, g.fibre,
+                            self._activation(g, t), want_hessian=want_h, project=project,
+                            parallel=self.parallel, out=out)
+        self.phase["elements"] += time.perf_counter() - t0
+
+    def _elastic_energy(self, x, t) -> float:
+        t0 = time.perf_counter()
+        e = 0.0
+        for g in self.groups:
+            sl = slice(g.lo, g.hi)
+            e += float(K.element_energy(x, self.tets[sl], self.Dm_inv[sl], self.vol[sl], g.mat_id, g.params,
+                                        g.fibre, self._activation(g, t), parallel=self.parallel,
+                                        out=self._psi[sl]).sum())
+        self.phase["elements"] += time.perf_counter() - t0
+        return e
+
+    def _mass_times(self, d: np.ndarray) -> np.ndarray:
+        """M d for (n,3) d."""
+        if self.lumped:
+            return self.mass_nodes[:, None] * d
+        return (self.M_full @ d.ravel()).reshape(-1, 3)
+
+    def _elastic_grad_full(self) -> np.ndarray:
+        g = np.zeros(3 * self.n)
+        A.scatter_vector(self.full.dof_map, self._grad_e, g)
+        return g.reshape(-1, 3)
+
+    # -- energy of the step ------------------------------------------------------------------
+    def _energy(self, x, ctx) -> float:
+        e = self._elastic_energy(x, ctx["t1"]) - float(np.sum(self.f_ext * x))
+        if not self.opts.quasistatic:
+            h = ctx["h"]
+            d = x - ctx["x_tilde"]
+            e += 0.5 / (h * h) * float(np.sum(d * self._mass_times(d)))
+            dn = x - ctx["x_n"]
+            if self.opts.damping_mass:
+                e += 0.5 * self.opts.damping_mass / h * float(np.sum(dn * self._mass_times(dn)))
+            if self.opts.damping_stiffness:
+                Kd = ctx["Kn"] @ dn.ravel()
+                e += 0.5 * self.opts.damping_stiffness / h * float(dn.ravel() @ Kd)
+        t0 = time.perf_counter()
+        for term in self.terms:
+            e += term.energy(x)
+        self.phase["terms"] += time.perf_counter() - t0
+        return e
+
+    def _gradient_and_blocks(self, x, ctx):
+        """Full gradient (n,3) of E at x (elements must be evaluated at x) and term blocks."""
+        g = self._elastic_grad_full() - self.f_ext
+        if not self.opts.quasistatic:
+            h = ctx["h"]
+            g += self._mass_times(x - ctx["x_tilde"]) / (h * h)
+            dn = x - ctx["x_n"]
+            if self.opts.damping_mass:
+                g += self.opts.damping_mass / h * self._mass_times(dn)
+            if self.opts.damping_stiffness:
+                g += self.opts.damping_stiffness / h * (ctx["Kn"] @ dn.ravel()).reshape(-1, 3)
+        t0 = time.perf_counter()
+        nb = np.zeros((self.n, 3, 3))
+        tet_blocks = []
+        for term in self.terms:
+            _, tb = term.add(x, g, nb)
+            tet_blocks.extend(tb)
+        self.phase["terms"] += time.perf_counter() - t0
+        return g, nb, tet_blocks
+
+    def _assemble(self, H, nb, tet_blocks, ctx, first: bool):
+        """Reduced Newton matrix data into H: elastic K(x) (+ lagged damping, mass, blocks)."""
+        t0 = time.perf_counter()
+        A.fill_csr(self.red.scatter, self._hess_e, H)
+        if first:
+            self._Kn_red[:] = H
+        h = ctx["h"]
+        if not self.opts.quasistatic:
+            cM = 1.0 / (h * h) + self.opts.damping_mass / h
+            if self.lumped:
+                H[self.red.diag] += cM * self.mass_dof[self.free]
+            else:
+                H += cM * self._M_red_data
+            if self.opts.damping_stiffness:
+                H += self.opts.damping_stiffness / h * self._Kn_red
+        sel = self.node_map.reshape(-1)
+        ok = sel >= 0
+        np.add.at(H, sel[ok], nb.reshape(-1)[ok])
+        for tidx, blocks in tet_blocks:
+            A.add_csr(np.ascontiguousarray(self.red.scatter[tidx]), np.ascontiguousarray(blocks), 1.0, H)
+        self.phase["assembly"] += time.perf_counter() - t0
+
+    def _solve(self, H, rhs):
+        t0 = time.perf_counter()
+        d = self.solver.solve(H, rhs)
+        self.phase["solve"] += time.perf_counter() - t0
+        return d
+
+    def inverted_count(self, x) -> int:
+        T = self.tets
+        a = x[T[:, 0]]
+        det = np.einsum("ij,ij->i", x[T[:, 1]] - a, np.cross(x[T[:, 2]] - a, x[T[:, 3]] - a))
+        return int(np.sum(~(det > 0)))
+
+    # -- one step ----------------------------------------------------------------------------
+    def _try_step(self, x_n, v_n, t_n, t1):
+        """Attempt one step from t_n to t1. Returns (x, stats dict) or raises _StepFailed."""
+        o = self.opts
+        h = t1 - t_n
+        ctx = {"h": h, "t1": t1, "x_n": x_n, "x_tilde": x_n + h * v_n}
+        for term in self.terms:
+            term.begin_iteration(x_n, t1)
+        # linearised step from x_n with the hard DOFs' motion prescribed
+        self._elements(x_n, t1, True, self.project)
+        t0 = time.perf_counter()
+        A.fill_csr(self.full.scatter, self._hess_e, self._Kn_full)
+        ctx["Kn"] = A.to_csr(self.full, self._Kn_full)
+        self.phase["assembly"] += time.perf_counter() - t0
+        g, nb, tb = self._gradient_and_blocks(x_n, ctx)
+        self._assemble(self._H, nb, tb, ctx, first=True)
+        dx = np.zeros((self.n, 3))
+        if len(self.hard_nodes):
+            dx[self.hard_nodes] = self.hard_targets(t1) - x_n[self.hard_nodes]
+        rhs = -g.ravel()[self.free]
+        if np.any(dx):
+            cK = 1.0 + (0.0 if o.quasistatic else o.damping_stiffness / h)
+            coupling = cK * (ctx["Kn"] @ dx.ravel())
+            if not o.quasistatic:
+                coupling += (1.0 / (h * h) + o.damping_mass / h) * self._mass_times(dx).ravel()
+            rhs -= coupling[self.free]
+        if not np.all(np.isfinite(rhs)):
+            raise _StepFailed("non-finite forces at the start of the step")
+        d = self._solve(self._H, rhs)
+        if not np.all(np.isfinite(d)):
+            raise _StepFailed("the linear solve returned non-finite values (singular system?)")
+        x = x_n + dx
+        x_fix = x.copy()
+        x.reshape(-1)[self.free] += d
+        scale = self.L * (1.0 if o.quasistatic else h)
+        step_norm = float(np.max(np.abs(d))) if len(d) else 0.0
+        iters = 1
+        cuts = 0
+        if o.newton == 1:
+            if not np.all(np.isfinite(x)):
+                raise _StepFailed("non-finite positions")
+            E = self._energy(x, ctx) if self.line_search else float("nan")
+            return x, dict(iterations=1, converged=True, step_norm=step_norm / self.L, residual=float("nan"),
+                           energy=E, cuts=0, ctx=ctx)
+        E = self._energy(x, ctx)
+        converged = step_norm < o.tol * scale and math.isfinite(E)
+        if not converged:
+            # the linearised step can overshoot on a large prescribed motion: keep whichever of
+            # it and the plain prescribed motion (free nodes left at x_n) has the lower energy
+            E_fix = self._energy(x_fix, ctx)
+            if not math.isfinite(E) or (math.isfinite(E_fix) and E_fix < E):
+                x, E = x_fix, E_fix
+                step_norm = float("inf")
+        if not math.isfinite(E):
+            raise _StepFailed("non-finite energy after the prescribed motion")
+        resid = float("nan")
+        while not converged and iters < o.newton:
+            for term in self.terms:
+                term.begin_iteration(x, t1)
+            self._elements(x, t1, True, self.project)
+            g, nb, tb = self._gradient_and_blocks(x, ctx)
+            gf = g.ravel()[self.free]
+            resid = float(np.max(np.abs(gf))) if len(gf) else 0.0
+            self._assemble(self._H, nb, tb, ctx, first=False)
+            d = self._solve(self._H, -gf)
+            if not np.all(np.isfinite(d)):
+                raise _StepFailed(f"the linear solve returned non-finite values at Newton iteration {iters + 1}")
+            slope = float(gf @ d)
+            if slope >= 0:
+                raise _StepFailed(f"Newton direction is not a descent direction at iteration {iters + 1} (slope {slope:.3e})")
+            s = 1.0
+            xt = x.copy()
+            while True:
+                xt.reshape(-1)[self.free] = x.reshape(-1)[self.free] + s * d
+                Et = self._energy(xt, ctx)
+                if not self.line_search and math.isfinite(Et):
+                    break
+                if math.isfinite(Et) and Et <= E + 1e-4 * s * slope:
+                    break
+                if math.isfinite(Et) and abs(Et - E) <= 1e-14 * max(abs(E), 1e-300) and s * np.max(np.abs(d)) < o.tol * scale:
+                    break  # at round-off: the step is below tolerance anyway
+                s *= 0.5
+                cuts += 1
+                if s < 1e-10:
+                    raise _StepFailed(f"line search failed at Newton iteration {iters + 1} (energy {E:.6e} J)")
+            x, E = xt, Et
+            iters += 1
+            step_norm = s * float(np.max(np.abs(d)))
+            converged = step_norm < o.tol * scale
+        return x, dict(iterations=iters, converged=converged, step_norm=step_norm / self.L, residual=resid,
+                       energy=E, cuts=cuts, ctx=ctx)
+
+    def _advance(self, x_n, v_n, t_n, t1, level):
+        """One step from t_n to t1, retried as two half steps (recursively, up to
+        ``max_halvings`` levels) when it fails or, with Newton, does not converge.
+        Returns (x, v, info); end times are passed down exactly, so hard nodes end exactly on
+        the manipulator's pose at t1."""
+        try:
+            x, info = self._try_step(x_n, v_n, t_n, t1)
+        except _StepFailed as e:
+            if level >= self.opts.max_halvings:
+                raise SolverError(f"step to t={t1:.6g} s failed after {level} halvings of dt: {e}") from None
+            return self._halves(x_n, v_n, t_n, t1, level)
+        info["substeps"] = 1
+        if not info["converged"] and self.opts.newton > 1 and level < self.opts.max_halvings:
+            try:
+                return self._halves(x_n, v_n, t_n, t1, level)
+            except SolverError:
+                pass  # keep the unconverged full step; the report says it did not converge
+        return x, (x - x_n) / (t1 - t_n), info
+
+    def _halves(self, x_n, v_n, t_n, t1, level):
+        tm = 0.5 * (t_n + t1)
+        xa, va, ia = self._advance(x_n, v_n, t_n, tm, level + 1)
+        xb, vb, ib = self._advance(xa, va, tm, t1, level + 1)
+        ib["iterations"] += ia["iterations"]
+        ib["cuts"] += ia["cuts"]
+        ib["converged"] = ia["converged"] and ib["converged"]
+        ib["substeps"] = ia["substeps"] + ib["substeps"]
+        ib["step_norm"] = max(ia["step_norm"], ib["step_norm"])
+        return xb, vb, ib
+
+    def step(self) -> StepStats:
+        """Advance by ``opts.dt``; returns the step's statistics. Raises `SolverError` when the
+        state would become non-finite."""
+        for k in self.phase:
+            self.phase[k] = 0.0
+        t1 = self.t + self.opts.dt
+        x, v, info = self._advance(self.x, self.v, self.t, t1, 0)
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(v))):
+            raise SolverError(f"step to t={t1:.6g} s produced non-finite positions")
+        self.x, self.v = x, (np.zeros_like(v) if self.opts.quasistatic else v)
+        self.t = t1
+        ke = 0.5 * float(np.sum(self.v * self._mass_times(self.v)))
+        pe = self._elastic_energy(self.x, self.t)
+        return StepStats(time=self.t, iterations=info["iterations"], converged=info["converged"],
+                         step_norm=info["step_norm"], residual=info["residual"],
+                         energy=info["energy"], elastic_energy=pe, kinetic_energy=ke,
+                         inverted=self.inverted_count(self.x), substeps=info["substeps"],
+                         line_search_cuts=info["cuts"], phases=dict(self.phase))
+
+
+class _StepFailed(Exception):
+    pass

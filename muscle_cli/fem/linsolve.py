@@ -1,0 +1,124 @@
+"""Sparse SPD solves on the fixed sparsity pattern of the Newton systems.
+
+The Newton matrix of the incremental potential is symmetric positive definite (mass / h^2 plus
+PSD-projected element Hessians; in the VEGA-linearised mode the unprojected tangent, SPD in
+practice) and its pattern is fixed for a whole run. So a solver is built once per pattern and then
+fed new values each iteration. Candidates (figures in benchmarks/RESULTS.md):
+
+``pardiso``  MKL PARDISO (pypardiso's ctypes binding, x86_64), SPD mode on the upper triangle:
+             the symbolic analysis of the fixed pattern runs once, each solve is a numerical
+             refactorisation + solve (phase 23). The fastest at every size we measured.
+``superlu``  scipy's SuperLU (always available): LU with a symmetric ordering, analysis redone
+             every call. Fine below a few thousand DOFs.
+``cg``       conjugate gradients with a Jacobi preconditioner.
+             No factorisation memory: the fallback for very large meshes without PARDISO.
+
+``auto``: pardiso when it is installed, else superlu up to ``CG_ABOVE`` DOFs, else cg.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+CG_ABOVE = 60000
+
+
+def _have_pardiso() -> bool:
+    try:
+        import pypardiso  # noqa: F401
+    except Exception:  # not installed, or MKL fails to load on this platform
+        return False
+    return True
+
+
+def available() -> list[str]:
+    return (["pardiso"] if _have_pardiso() else []) + ["superlu", "cg"]
+
+
+class LinearSolver:
+    """Solver for SPD matrices with the CSR pattern (``indptr``, ``indices``, n x n).
+
+    ``solve(data, b)`` takes the CSR values (nnz,) float64 and the right-hand side (n,) and
+    returns ``x`` (n,). Not thread-safe; one instance per pattern.
+    """
+
+    def __init__(self, method: str, indptr: np.ndarray, indices: np.ndarray, n: int,
+                 cg_tol: float = 1e-10, cg_maxiter: int = 10000):
+        avail = available()
+        if method == "auto":
+            method = "pardiso" if "pardiso" in avail else ("cg" if n > CG_ABOVE else "superlu")
+        if method not in ("superlu", "cg", "pardiso"):
+            raise ValueError(f"unknown linear solver {method!r}; expected auto, superlu, cg or pardiso")
+        if method not in avail:
+            raise ValueError(f"linear solver {method!r} is not installed here (available: {', '.join(avail)})")
+        self.method = method
+        self.indptr, self.indices, self.n = indptr, indices, int(n)
+        self.cg_tol, self.cg_maxiter = cg_tol, cg_maxiter
+        self.last_info: dict = {"method": method}
+        if method == "pardiso":
+            self._setup_pardiso()
+
+    def _matrix(self, data: np.ndarray) -> sp.csr_matrix:
+        A = sp.csr_matrix((data, self.indices, self.indptr), shape=(self.n, self.n), copy=False)
+        A.has_sorted_indices = True
+        return A
+
+    # -- PARDISO ------------------------------------------------------------------------------
+    def _setup_pardiso(self) -> None:
+        from pypardiso import PyPardisoSolver
+
+        indptr = self.indptr.astype(np.int64)
+        rows = np.repeat(np.arange(self.n), np.diff(indptr))
+        upper = np.flatnonzero(self.indices >= rows)   # SPD mode reads the upper triangle only
+        self._upper = upper
+        counts = np.bincount(rows[upper], minlength=self.n)
+        ia = np.zeros(self.n + 1, dtype=np.int64)
+        np.cumsum(counts, out=ia[1:])
+        self._U = sp.csr_matrix((np.ones(len(upper)), self.indices[upper].astype(np.int32), ia.astype(np.int32)),
+                                shape=(self.n, self.n))
+        self._U.has_sorted_indices = True
+        self._pardiso = PyPardisoSolver(mtype=2)       # real symmetric positive definite
+        self._pardiso.set_iparm(8, 1)                  # up to one step of iterative refinement
+        self._analysed = False
+
+    def _solve_pardiso(self, data: np.ndarray, b: np.ndarray) -> np.ndarray:
+        U = self._U
+        U.data = np.ascontiguousarray(data[self._upper])
+        rhs = np.ascontiguousarray(b, dtype=np.float64)
+        if not self._analysed:
+            self._pardiso.set_phase(11)                # symbolic analysis of the fixed pattern
+            self._pardiso._call_pardiso(U, rhs)
+            self._analysed = True
+        self._pardiso.set_phase(23)                    # numerical factorisation + solve
+        return self._pardiso._call_pardiso(U, rhs)
+
+    def solve(self, data: np.ndarray, b: np.ndarray) -> np.ndarray:
+        if self.method == "pardiso":
+            try:
+                return self._solve_pardiso(data, b)
+            except Exception as e:  # PyPardisoError: not positive definite, out of memory, ...
+                self.last_info = {"method": "pardiso", "error": str(e)}
+                return np.full(self.n, np.nan)
+        A = self._matrix(data)
+        if self.method == "superlu":
+            try:
+                # A is symmetric: MMD on A^T + A is the fill-reducing ordering for that case
+                lu = spla.splu(A.tocsc(), permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True})
+            except RuntimeError as e:  # "Factor is exactly singular"
+                self.last_info = {"method": "superlu", "error": str(e)}
+                return np.full(self.n, np.nan)
+            return lu.solve(b)
+        d = A.diagonal()
+        if np.any(d <= 0):
+            return np.full(self.n, np.nan)
+        it = [0]
+
+        def cb(_):
+            it[0] += 1
+
+        x, info = spla.cg(A, b, rtol=self.cg_tol, atol=0.0, maxiter=self.cg_maxiter,
+                          M=sp.diags(1.0 / d), callback=cb)
+        self.last_info = {"method": "cg", "iterations": it[0], "converged": info == 0}
+        return x
