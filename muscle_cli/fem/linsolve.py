@@ -23,6 +23,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 CG_ABOVE = 60000
+PARDISO_THREADS_ABOVE = 20000
 
 
 def _have_pardiso() -> bool:
@@ -80,6 +81,15 @@ class LinearSolver:
                                 shape=(self.n, self.n))
         self._U.has_sorted_indices = True
         self._pardiso = PyPardisoSolver(mtype=2)       # real symmetric positive definite
+        # Threads: below PARDISO_THREADS_ABOVE DOFs a factorisation takes ~1 ms and MKL's
+        # threads only add synchronisation (and spin badly when the other core is busy: seen
+        # 18 ms instead of 1 ms per solve at 450 DOFs), so small systems run on one thread.
+        try:
+            import ctypes
+
+            self._pardiso.libmkl.MKL_Set_Num_Threads(ctypes.c_int(1 if self.n < PARDISO_THREADS_ABOVE else 2))
+        except Exception:  # pragma: no cover - an MKL without the symbol keeps its default
+            pass
         self._pardiso.set_iparm(8, 1)                  # up to one step of iterative refinement
         self._analysed = False
 
