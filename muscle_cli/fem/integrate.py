@@ -32,11 +32,27 @@ from dataclasses import dataclass, field
 from typing import Callable, Protocol
 
 import numpy as np
+from numba import njit
 
 from muscle_cli.errors import ComputeError
 from muscle_cli.fem import assembly as A
 from muscle_cli.fem import kernels as K
 from muscle_cli.fem.linsolve import LinearSolver
+
+
+@njit(cache=True)
+def count_inverted(x, tets):
+    """Number of tets (m,4) int64 whose signed volume at positions x (n,3) float64 m is <= 0."""
+    c = 0
+    for e in range(tets.shape[0]):
+        a, b, d, f = tets[e, 0], tets[e, 1], tets[e, 2], tets[e, 3]
+        u0, u1, u2 = x[b, 0] - x[a, 0], x[b, 1] - x[a, 1], x[b, 2] - x[a, 2]
+        v0, v1, v2 = x[d, 0] - x[a, 0], x[d, 1] - x[a, 1], x[d, 2] - x[a, 2]
+        w0, w1, w2 = x[f, 0] - x[a, 0], x[f, 1] - x[a, 1], x[f, 2] - x[a, 2]
+        det = u0 * (v1 * w2 - v2 * w1) - u1 * (v0 * w2 - v2 * w0) + u2 * (v0 * w1 - v1 * w0)
+        if not det > 0.0:
+            c += 1
+    return c
 
 
 # Below this many elements numba's thread pool costs more than it saves (measured: ~3 ms of
@@ -251,7 +267,9 @@ class Solver:
 
     # -- energy of the step ------------------------------------------------------------------
     def _energy(self, x, ctx) -> float:
-        e = self._elastic_energy(x, ctx["t1"]) - float(np.sum(self.f_ext * x))
+        el = self._elastic_energy(x, ctx["t1"])
+        self._last_elastic = (x, el)
+        e = el - float(np.sum(self.f_ext * x))
         if not self.opts.quasistatic:
             h = ctx["h"]
             d = x - ctx["x_tilde"]
@@ -280,7 +298,7 @@ class Solver:
             if self.opts.damping_stiffness:
                 g += self.opts.damping_stiffness / h * (ctx["Kn"] @ dn.ravel()).reshape(-1, 3)
         t0 = time.perf_counter()
-        nb = np.zeros((self.n, 3, 3))
+        nb = np.zeros((self.n, 3, 3)) if self.terms else None
         tet_blocks = []
         for term in self.terms:
             _, tb = term.add(x, g, nb)
@@ -303,9 +321,10 @@ class Solver:
                 H += cM * self._M_red_data
             if self.opts.damping_stiffness:
                 H += self.opts.damping_stiffness / h * self._Kn_red
-        sel = self.node_map.reshape(-1)
-        ok = sel >= 0
-        np.add.at(H, sel[ok], nb.reshape(-1)[ok])
+        if self.terms:
+            sel = self.node_map.reshape(-1)
+            ok = sel >= 0
+            np.add.at(H, sel[ok], nb.reshape(-1)[ok])
         for tidx, blocks in tet_blocks:
             A.add_csr(np.ascontiguousarray(self.red.scatter[tidx]), np.ascontiguousarray(blocks), 1.0, H)
         self.phase["assembly"] += time.perf_counter() - t0
@@ -317,10 +336,7 @@ class Solver:
         return d
 
     def inverted_count(self, x) -> int:
-        T = self.tets
-        a = x[T[:, 0]]
-        det = np.einsum("ij,ij->i", x[T[:, 1]] - a, np.cross(x[T[:, 2]] - a, x[T[:, 3]] - a))
-        return int(np.sum(~(det > 0)))
+        return int(count_inverted(np.ascontiguousarray(x), self.tets))
 
     # -- one step ----------------------------------------------------------------------------
     def _try_step(self, x_n, v_n, t_n, t1):
@@ -368,9 +384,10 @@ class Solver:
                            energy=E, cuts=0, ctx=ctx)
         E = self._energy(x, ctx)
         converged = step_norm < o.tol * scale and math.isfinite(E)
-        if not converged:
-            # the linearised step can overshoot on a large prescribed motion: keep whichever of
-            # it and the plain prescribed motion (free nodes left at x_n) has the lower energy
+        if not converged and (not math.isfinite(E) or self.inverted_count(x) > self.inverted_count(x_n)):
+            # the linearised step can overshoot on a large prescribed motion (it inverted
+            # elements or blew up): keep whichever of it and the plain prescribed motion (free
+            # nodes left at x_n) has the lower energy
             E_fix = self._energy(x_fix, ctx)
             if not math.isfinite(E) or (math.isfinite(E_fix) and E_fix < E):
                 x, E = x_fix, E_fix
@@ -456,7 +473,8 @@ class Solver:
         self.x, self.v = x, (np.zeros_like(v) if self.opts.quasistatic else v)
         self.t = t1
         ke = 0.5 * float(np.sum(self.v * self._mass_times(self.v)))
-        pe = self._elastic_energy(self.x, self.t)
+        last = getattr(self, "_last_elastic", None)
+        pe = last[1] if last is not None and last[0] is x else self._elastic_energy(self.x, self.t)
         return StepStats(time=self.t, iterations=info["iterations"], converged=info["converged"],
                          step_norm=info["step_norm"], residual=info["residual"],
                          energy=info["energy"], elastic_energy=pe, kinetic_energy=ke,
