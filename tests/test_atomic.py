@@ -63,3 +63,18 @@ def test_context_manager_discards_on_error(tmp_path):
             outs.write(outs.add(out), lambda t: t.write_text("partial"))
             raise ValueError("later failure")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_outputs_get_ordinary_permissions(tmp_path):
+    import os
+    import stat
+
+    out = tmp_path / "o.txt"
+    outs = Outputs(overwrite=False)
+    outs.write(outs.add(out), lambda t: t.write_text("x"))
+    outs.commit()
+    um = os.umask(0)
+    os.umask(um)
+    # temp files are created 0600; a published output must be readable like any file written
+    # with open() (0666 minus the umask), e.g. by a render farm user
+    assert stat.S_IMODE(out.stat().st_mode) == 0o666 & ~um

@@ -1,5 +1,258 @@
-"""`muscle tetra`: not built yet (issue #4); its help shows the planned usage."""
+"""`muscle tetra SURFACE -o CAGE.vtu`: tet cage, embedded render mesh, fibre field, regions.
 
-from muscle_cli.commands.planned import planned
+Thin wiring: the numerics are in `muscle_cli.geometry.tetra` (meshers, hitting a tet count),
+`muscle_cli.geometry.remesh` (the cage surface), `muscle_cli.geometry.embed` and
+`muscle_cli.geometry.fibres`; the preview in `muscle_cli.render`.
+"""
 
-command = planned("tetra", "muscle tetra SURFACE.obj -o CAGE.vtu [--target-tets N] [--render RENDER.obj] [--origin SEL --insertion SEL] [--tendon-fraction F]", "Tet cage, embedded render mesh, fibre field and tendon/belly regions from a surface.", 4)
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import click
+import numpy as np
+
+from muscle_cli.commands.options import common, log, overwrite_opt, preview_opt, report_opt, units_opt
+from muscle_cli.errors import ComputeError, InputError
+
+DEFAULT_TARGET = 2000
+
+
+def parse_selector(text: str, option: str):
+    """A constraints-file selector (`box`, `sphere`, `nodes`, `near`, `all`, `any`) from a JSON
+    string given on the command line; lengths in metres; `near` mesh paths relative to the
+    current folder. `InputError` naming the option on bad JSON or a bad selector."""
+    from muscle_cli.io.constraints import parse_selector as parse
+
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise InputError(f"{option}: invalid JSON selector ({e.msg} at column {e.colno}); expected e.g. "
+                         '\'{"sphere": {"center": [0, 0, 0], "radius": 0.01}}\'') from None
+    return parse(data, option)
+
+
+def _read_input(path: Path, units: str, repair: bool):
+    """The input surface (ObjMesh), repaired with MeshFix when asked and needed; returns
+    (mesh, repaired: bool)."""
+    from muscle_cli.geometry.surface import validate_surface
+    from muscle_cli.geometry.tetra import check_self_intersections, repair_surface
+    from muscle_cli.io.meshes import SURFACE_FORMATS, check_suffix, read_surface
+    from muscle_cli.io.obj import ObjMesh, read_obj, units_scale
+
+    try:
+        m = read_surface(path, units)
+        check_self_intersections(m.vertices, m.triangles, str(path), m.triangle_face)
+        return m, False
+    except InputError:
+        if not repair:
+            raise
+    suf = check_suffix(path, SURFACE_FORMATS, "surface")
+    if suf == ".obj":
+        raw = read_obj(path, units)
+        V, T = raw.vertices, raw.triangles
+    else:
+        import meshio
+
+        mm = meshio.read(path)
+        V = np.asarray(mm.points, dtype=np.float64)[:, :3] * units_scale(units)
+        T = np.concatenate([c.data for c in mm.cells if c.type == "triangle"]).astype(np.int64)
+    V2, T2 = repair_surface(V, T, str(path))
+    validate_surface(V2, T2, f"{path} (after --repair)")
+    check_self_intersections(V2, T2, f"{path} (after --repair)")
+    return ObjMesh.from_triangles(V2, T2, units=units), True
+
+
+@click.command(context_settings={"help_option_names": ["-h", "--help"]})
+@click.argument("surface", type=click.Path(dir_okay=False))
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
+              help="Cage VTU to write; the render mesh goes next to it as NAME.render.obj.")
+@click.option("--target-tets", type=click.IntRange(min=20), default=None,
+              help=f"Aim for this many tets (within 15 %%); picks the cage surface's resolution and the volume bound. "
+                   f"Default {DEFAULT_TARGET} when neither --max-volume nor --cage-faces is given.")
+@click.option("--max-volume", type=click.FloatRange(min=0, min_open=True), default=None,
+              help="TetGen's volume bound per tet, in m^3 (SI like every option; --units applies to mesh files).")
+@click.option("--min-dihedral", type=click.FloatRange(min=0, max=25), default=10.0, show_default=True,
+              help="TetGen's minimum dihedral angle bound, degrees.")
+@click.option("--radius-edge", type=click.FloatRange(min=1.0, min_open=True), default=1.5, show_default=True,
+              help="TetGen's radius-edge ratio bound (-q).")
+@click.option("--cage-faces", type=click.IntRange(min=20), default=None,
+              help="Isotropically remesh a copy of the surface to about this many triangles first (a cage coarser than the render mesh).")
+@click.option("--render", "render_path", type=click.Path(dir_okay=False), default=None,
+              help="Render mesh to embed (default: the input surface at full resolution).")
+@click.option("--origin", default=None, help='Selector JSON for the origin nodes, e.g. \'{"sphere": {"center": [0, 0, 0], "radius": 0.01}}\' (m).')
+@click.option("--insertion", default=None, help="Selector JSON for the insertion nodes (default for both: the extreme ends along the principal axis).")
+@click.option("--tendon-fraction", type=click.FloatRange(min=0, max=0.5, max_open=True), default=0.1, show_default=True,
+              help="Tets with harmonic coordinate u < F or u > 1-F are tendon (region 1).")
+@click.option("--mesher", type=click.Choice(["tetgen", "ftetwild"]), default="tetgen", show_default=True,
+              help="TetGen (default) or fTetWild (needs the pytetwild package).")
+@click.option("--repair", is_flag=True, help="Repair an invalid input surface with MeshFix (pymeshfix) instead of refusing it.")
+@units_opt
+@overwrite_opt
+@report_opt
+@preview_opt
+@common
+def command(surface, output, target_tets, max_volume, min_dihedral, radius_edge, cage_faces, render_path,
+            origin, insertion, tendon_fraction, mesher, repair, units, overwrite, report_path, preview_path):
+    """Tet cage, embedded render mesh, fibre field and tendon/belly regions from a surface.
+
+    The cage surface is an isotropic remesh of a copy of SURFACE (TetGen keeps every boundary
+    triangle, so a full-resolution render surface would give tens of thousands of tets); the
+    render mesh keeps its full resolution and is embedded (containing tet + barycentric weights
+    per vertex). Fibres follow the gradient of a harmonic field from origin to insertion.
+
+    \b
+    Examples:
+      muscle tetra sample_data/biceps.obj -o biceps.vtu --target-tets 2000 --preview biceps_tetra.png
+      muscle tetra brachialis.obj -o brachialis.vtu --cage-faces 800 --max-volume 5e-8
+      muscle tetra biceps.obj -o b.vtu --origin '{"sphere": {"center": [0, 0.03, 0], "radius": 0.01}}' \\
+          --insertion '{"sphere": {"center": [0, 0.03, -0.33], "radius": 0.01}}' --report b.json
+    """
+    from muscle_cli.io.atomic import Outputs
+    from muscle_cli.io.cage import Cage, render_sidecar, write_cage
+    from muscle_cli.io.report import Report
+
+    rep = Report("tetra", units)  # its clock starts here: wall_time_s covers the whole command
+    timings: dict[str, float] = {}
+
+    def lap(name: str, t0: float) -> float:
+        t = time.perf_counter()
+        timings[name] = timings.get(name, 0.0) + (t - t0)
+        return t
+
+    surface = Path(surface)
+    if target_tets is not None and max_volume is not None:
+        raise InputError("--target-tets and --max-volume both given; expected one of them (the target sets the volume bound)")
+    if (origin is None) != (insertion is None):
+        raise InputError(f"{'--origin' if origin else '--insertion'} given alone; expected both --origin and --insertion, or neither")
+    if target_tets is None and max_volume is None and cage_faces is None:
+        target_tets = DEFAULT_TARGET
+    sel_o = parse_selector(origin, "--origin") if origin else None
+    sel_i = parse_selector(insertion, "--insertion") if insertion else None
+    inputs = [surface] + ([Path(render_path)] if render_path else [])
+    outs = Outputs(overwrite=overwrite, inputs=inputs)
+    vtu = outs.add(output, "--output")
+    side = outs.add(render_sidecar(vtu), "--output (render sidecar)")
+    rep_p = outs.add(report_path, "--report")
+    prev_p = outs.add(preview_path, "--preview")
+    if vtu.suffix.lower() != ".vtu":
+        raise InputError(f"--output {vtu}: expected a .vtu file")
+
+    with outs:
+        t0 = time.perf_counter()
+        from muscle_cli.geometry.fibres import default_ends, fibre_directions, harmonic_field, regions
+        from muscle_cli.geometry.surface import signed_volume
+        from muscle_cli.geometry.tetra import mesh_cage, tet_quality
+        from muscle_cli.io.meshes import read_surface
+
+        mesh, repaired = _read_input(surface, units, repair)
+        render = mesh
+        if render_path:
+            render = read_surface(render_path, units, closed=False, what="render surface")
+        t0 = lap("read_and_check", t0)
+        surf_vol = signed_volume(mesh.vertices, mesh.triangles)
+
+        cm = mesh_cage(mesh.vertices, mesh.triangles, target_tets=target_tets, max_volume=max_volume,
+                       cage_faces=cage_faces, radius_edge=radius_edge, min_dihedral=min_dihedral, mesher=mesher)
+        X, T = cm.X, cm.T
+        for line in cm.log:
+            log.debug(line)
+        t0 = lap("cage_surface_and_tets", t0)
+        timings.update({"cage_surface_and_tets.remesh": cm.timings["remesh_s"], "cage_surface_and_tets.mesher": cm.timings["mesher_s"]})
+        q = tet_quality(X, T)
+        if q["inverted_tets"]:
+            raise ComputeError(f"{mesher} returned {q['inverted_tets']} inverted or flat tets; expected none")
+        cs = cm.surface
+        if cs.h is not None and mesher == "tetgen":
+            log.info(f"cage surface: remeshed to {len(cs.F)} faces (edge {cs.h * 1000:.3g} mm) from {len(mesh.triangles)} triangles")
+        t0 = lap("quality", t0)
+
+        # fibres and regions
+        from muscle_cli.io.cage import boundary_faces
+
+        bnodes = np.unique(boundary_faces(T))
+        if sel_o is not None:
+            from muscle_cli.geometry.selectors import selector_mask
+
+            cache: dict = {}
+            o_idx = np.flatnonzero(selector_mask(sel_o, X, cache, units))
+            i_idx = np.flatnonzero(selector_mask(sel_i, X, cache, units))
+            for name, idx, txt in (("--origin", o_idx, origin), ("--insertion", i_idx, insertion)):
+                if len(idx) == 0:
+                    lo, hi = X.min(axis=0), X.max(axis=0)
+                    raise InputError(f"{name} {txt}: picks no node of the cage ({len(X)} nodes within "
+                                     f"{np.round(lo, 4).tolist()}..{np.round(hi, 4).tolist()} m)")
+            both = np.intersect1d(o_idx, i_idx)
+            if len(both):
+                raise InputError(f"--origin and --insertion both pick {len(both)} node(s) (first is node {int(both[0])}); expected disjoint ends")
+        else:
+            o_idx, i_idx = default_ends(X, bnodes)
+        u = harmonic_field(X, T, o_idx, i_idx)
+        fibre = fibre_directions(X, T, u)
+        region = regions(T, u, tendon_fraction)
+        t0 = lap("fibres", t0)
+
+        # embedding
+        from muscle_cli.geometry.embed import embed_points, reconstruct
+
+        emb = embed_points(X, T, render.vertices)
+        err = np.linalg.norm(reconstruct(X, T, emb.tet, emb.weights) - render.vertices, axis=1)
+        t0 = lap("embedding", t0)
+
+        cage = Cage(X, T, fibre=fibre, region=region, embed_tet=emb.tet, embed_weights=emb.weights, render=render)
+        outs.write(vtu, lambda tmp: write_cage(tmp, cage, units))
+        outs.write(side, lambda tmp: tmp.write_text(render.to_text(units), encoding="utf-8", errors="surrogateescape"))
+        t0 = lap("write", t0)
+        if prev_p is not None:
+            from muscle_cli.render import tetra_preview
+
+            outs.write(prev_p, lambda tmp: tetra_preview(tmp, X, T, fibre, region, render.vertices, render.triangles,
+                                                         title=f"{surface.name}: {len(T)} tets, {len(X)} nodes"))
+            t0 = lap("preview", t0)
+
+        n_out = int(emb.outside.sum())
+        vol_err = q["volume_m3"] / surf_vol - 1.0
+        summary = (f"{vtu}: {len(T)} tets, {len(X)} nodes"
+                   + (f" (target {target_tets})" if target_tets else "")
+                   + f"; cage surface {len(cs.F)} faces" + (f" (remeshed, edge {cs.h * 1000:.3g} mm)" if cs.h else " (input surface)")
+                   + f"; volume {q['volume_m3']:.6g} m^3 ({100 * vol_err:+.2f} % vs surface)"
+                   + f"; dihedral {q['dihedral_min_deg']:.1f}..{q['dihedral_max_deg']:.1f} deg"
+                   + f"; render vertices {len(render.vertices)} embedded, {n_out} outside"
+                   + (f" (max {emb.distance.max() * 1000:.3g} mm)" if n_out else "")
+                   + f"; tendon tets {int(region.sum())}")
+        if rep_p is not None:
+            rep.input("surface", surface)
+            if render_path:
+                rep.input("render", render_path)
+            for p in (vtu, side, prev_p):
+                if p is not None:
+                    rep.output(p)
+            for c in (["repair"] if repaired else []) + (["remesh"] if cs.h is not None and mesher == "tetgen" else []) + \
+                    [mesher, "embedding", "fibres", "regions"] + (["preview"] if prev_p else []):
+                rep.component(c)
+            rep["mesher"] = mesher
+            rep["options"] = {"target_tets": target_tets, "max_volume_m3": max_volume, "cage_faces": cage_faces,
+                              "min_dihedral_deg": min_dihedral, "radius_edge": radius_edge,
+                              "tendon_fraction": tendon_fraction, "repair": repair}
+            rep["cage_surface"] = {"remeshed": cs.h is not None, "faces": int(len(cs.F)), "vertices": int(len(cs.V)),
+                                   "edge_length_m": cs.h, "remesh_attempts": cs.attempts,
+                                   "input_triangles": int(len(mesh.triangles))}
+            rep["max_volume_used_m3"] = cm.max_volume
+            rep["mesher_runs"] = cm.tetgen_runs
+            rep["search"] = cm.log
+            rep.data.update(q)
+            rep["surface_volume_m3"] = surf_vol
+            rep["volume_error"] = vol_err
+            rep["embedding"] = {"vertices": int(len(render.vertices)), "outside": n_out,
+                                "outside_max_m": float(emb.distance.max()) if n_out else 0.0,
+                                "outside_mean_m": float(emb.distance[emb.outside].mean()) if n_out else 0.0,
+                                "reconstruction_error_max_m": float(err.max())}
+            rep["fibres"] = {"origin_nodes": int(len(o_idx)), "insertion_nodes": int(len(i_idx)),
+                             "ends": "selectors" if sel_o is not None else "principal axis extremes"}
+            rep["regions"] = {"belly_tets": int((region == 0).sum()), "tendon_tets": int((region == 1).sum())}
+            rep["timings_s"] = timings
+            outs.write(rep_p, lambda tmp: tmp.write_text(rep.to_text()))
+        outs.commit()
+    click.echo(summary)

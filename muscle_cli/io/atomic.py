@@ -18,6 +18,18 @@ from typing import Callable, Iterable
 from muscle_cli.errors import InputError
 
 
+def _umask() -> int:
+    m = os.umask(0)
+    os.umask(m)
+    return m
+
+
+def _publish(tmp: Path, final: Path) -> None:
+    """Give the temp file ordinary permissions (mkstemp makes it 0600) and move it into place."""
+    os.chmod(tmp, 0o666 & ~_umask())
+    os.replace(tmp, final)
+
+
 def _same_file(a: Path, b: Path) -> bool:
     try:
         return a.exists() and b.exists() and os.path.samefile(a, b)
@@ -53,7 +65,7 @@ def atomic_write(path: str | os.PathLike, write: Callable[[Path], None]) -> Path
     tmp_path = Path(tmp)
     try:
         write(tmp_path)
-        os.replace(tmp_path, p)
+        _publish(tmp_path, p)
     except BaseException:
         tmp_path.unlink(missing_ok=True)
         raise
@@ -104,7 +116,7 @@ class Outputs:
     def commit(self) -> list[Path]:
         done = []
         for tmp, final in self._pending:
-            os.replace(tmp, final)
+            _publish(tmp, final)
             done.append(final)
         self._pending.clear()
         return done

@@ -212,6 +212,12 @@ def _selector(doc: Doc, v, where: str, scale: float) -> Selector:
     return Selector(kind, w, children=[_selector(doc, c, f"{w}[{i}]", scale) for i, c in enumerate(body)])
 
 
+def parse_selector(data, source: str, scale: float = 1.0) -> Selector:
+    """A validated selector from parsed JSON ``data`` (e.g. given on the command line);
+    ``source`` names where it came from in error messages; lengths times ``scale`` give m."""
+    return _selector(Doc(source), data, "", scale)
+
+
 def _keys(doc: Doc, v, where: str, scale: float) -> list[Key]:
     doc.list(v, where, nonempty=True)
     keys = []

@@ -1,0 +1,120 @@
+"""Off-screen previews (pyvista/VTK, imported only inside the functions that draw).
+
+Colours are the same in every preview: muscle belly red-brown, tendon pale cream, bone ivory.
+Rendering uses VTK's EGL window (no display needed) and never opens a window; VTK's own warnings
+are silenced so that stderr carries only the command's messages.
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+BELLY = "#8c3b2a"       # red-brown
+BELLY_DARK = "#4a140c"
+TENDON = "#efe4c4"      # pale cream
+TENDON_DARK = "#b08a2e"
+BELLY_PALE = "#e9c9c0"
+TENDON_PALE = "#f7f1de"
+BONE = "#f2ecd8"        # ivory
+BACKGROUND = "white"
+
+
+def _pyvista():
+    os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
+    import pyvista as pv
+    import vtk
+
+    vtk.vtkObject.GlobalWarningDisplayOff()
+    warnings.filterwarnings("ignore", module="pyvista")
+    pv.OFF_SCREEN = True
+    return pv
+
+
+def _polydata(pv, V: np.ndarray, F: np.ndarray):
+    return pv.PolyData(np.asarray(V, dtype=np.float64), np.hstack([np.full((len(F), 1), 3), F]).astype(np.int64).ravel())
+
+
+def tetra_preview(path: str | Path, X: np.ndarray, T: np.ndarray, fibre: np.ndarray, region: np.ndarray,
+                  render_V: np.ndarray, render_F: np.ndarray, *, title: str = "", size=(1600, 900),
+                  max_glyphs: int = 2500) -> None:
+    """PNG at ``path``: the render mesh (``render_V`` (k,3) m, ``render_F`` (f,3)) translucent over
+    a cutaway of the tet cage (``X`` (n,3) m, ``T`` (m,4)): the half of the tets behind the
+    mid-plane through the principal axis, coloured by ``region`` (m,) (belly red-brown, tendon
+    cream), with fibre glyphs (``fibre`` (m,3) unit) at the tet centroids, dark red on belly,
+    gold on tendon. Two views: looking at the cut face, and from the side."""
+    from muscle_cli.geometry.fibres import principal_axis
+
+    pv = _pyvista()
+    X = np.asarray(X, dtype=np.float64)
+    c, a = principal_axis(X)
+    _, _, vt = np.linalg.svd(X - c, full_matrices=False)
+    n_cut = vt[2] if abs(vt[2] @ a) < 0.9 else vt[1]   # the thinnest direction: look at the widest cut
+    side = np.cross(n_cut, a)
+    cen = X[T].mean(axis=1)
+    # the cut follows a curved muscle: per slab along the axis, the plane through the slab's centre
+    s = (cen - c) @ a
+    nb = 40
+    edges_ = np.linspace(s.min(), s.max(), nb + 1)
+    slab = np.clip(np.searchsorted(edges_, s, side="right") - 1, 0, nb - 1)
+    w = (cen - c) @ n_cut
+    mid = np.bincount(slab, weights=w, minlength=nb) / np.maximum(np.bincount(slab, minlength=nb), 1)
+    depth = w - mid[slab]                           # > 0: in front of the local mid-plane
+    keep = depth <= 0.0
+    cells = np.hstack([np.full((int(keep.sum()), 1), 4), T[keep]]).astype(np.int64).ravel()
+    grid = pv.UnstructuredGrid(cells, np.full(int(keep.sum()), pv.CellType.TETRA, dtype=np.uint8), X)
+    grid.cell_data["region"] = region[keep].astype(float)
+    full = pv.UnstructuredGrid(np.hstack([np.full((len(T), 1), 4), T]).astype(np.int64).ravel(),
+                               np.full(len(T), pv.CellType.TETRA, dtype=np.uint8), X)
+    full.cell_data["region"] = region.astype(float)
+    length = float(np.ptp((X - c) @ a))
+    vol = np.abs(np.einsum("ij,ij->i", X[T[:, 1]] - X[T[:, 0]], np.cross(X[T[:, 2]] - X[T[:, 0]], X[T[:, 3]] - X[T[:, 0]]))) / 6
+    edge = float(np.cbrt(np.median(vol) * 6 * np.sqrt(2)))
+    # glyphs: kept tets within one edge of the cut, drawn on the cut plane facing the camera
+    sel = np.flatnonzero(keep & (depth >= -edge))
+    if len(sel) > max_glyphs:
+        sel = sel[np.linspace(0, len(sel) - 1, max_glyphs).astype(int)]
+    p = pv.Plotter(off_screen=True, window_size=list(size), shape=(2, 1), border=False)
+    surf = _polydata(pv, render_V, render_F)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cut_surface = grid.extract_surface()
+        full_surface = full.extract_surface()
+    for row, view in enumerate(("cut", "outside")):
+        p.subplot(row, 0)
+        p.set_background(BACKGROUND)
+        if view == "cut":
+            p.add_mesh(cut_surface, scalars="region", cmap=[BELLY_PALE, TENDON_PALE], clim=[0, 1], show_scalar_bar=False,
+                       show_edges=True, edge_color="#9a8478", line_width=0.5, lighting=False)
+            for reg, col in ((0, BELLY), (1, TENDON_DARK)):
+                g = sel[region[sel] == reg]
+                if len(g) == 0:
+                    continue
+                pts = cen[g] + (-depth[g] + 0.05 * edge)[:, None] * n_cut   # onto the cut, just in front
+                d = fibre[g] * (0.4 * edge)
+                lines = np.empty((2 * len(g), 3))
+                lines[0::2], lines[1::2] = pts - d, pts + d
+                seg = pv.PolyData(lines, lines=np.hstack([np.full((len(g), 1), 2), np.arange(2 * len(g)).reshape(-1, 2)]).ravel())
+                p.add_mesh(seg, color=col, line_width=3, lighting=False)
+            p.add_mesh(surf, color=BELLY, opacity=0.12, smooth_shading=True)
+            eye = n_cut
+            p.add_text(title + "\ncutaway: cut face belly pink / tendon cream, fibres belly red-brown / tendon gold; "
+                       "render mesh translucent", font_size=9, color="black")
+        else:
+            p.add_mesh(full_surface, scalars="region", cmap=[BELLY, TENDON], clim=[0, 1], show_scalar_bar=False,
+                       show_edges=True, edge_color="#3a2a20", line_width=0.4)
+            p.add_mesh(surf, color=BONE, opacity=0.25, smooth_shading=True)
+            eye = n_cut
+            p.add_text("whole cage from the same side: belly red-brown, tendon cream; render mesh translucent",
+                       font_size=9, color="black")
+        p.camera.focal_point = c
+        p.camera.position = c + eye * 3.0 * length
+        p.camera.up = side
+        p.enable_parallel_projection()
+        p.reset_camera()
+        p.camera.parallel_scale = 0.2 * length
+    p.screenshot(str(path), return_img=False)
+    p.close()
