@@ -118,3 +118,41 @@ def tetra_preview(path: str | Path, X: np.ndarray, T: np.ndarray, fibre: np.ndar
         p.camera.parallel_scale = 0.2 * length
     p.screenshot(str(path), return_img=False)
     p.close()
+
+
+def place_preview(path: str | Path, render_V0: np.ndarray, render_V1: np.ndarray, render_F: np.ndarray,
+                  depth0: np.ndarray, depth1: np.ndarray, scene: list, *, title: str = "",
+                  size=(1600, 900), view=(0.55, 1.0, 0.0)) -> None:
+    """PNG at ``path``: the render mesh before (``render_V0`` (k,3) m) and after placement
+    (``render_V1``), faces ``render_F`` (f,3), coloured by penetration depth into the colliders
+    (``depth0``/``depth1`` (k,) m, >= 0; white = clear, red = 2 mm or more), with the scene's
+    other surfaces (``scene``: list of (name, V (n,3) m, F (f,3), colour)) translucent around it.
+    The camera looks along ``view`` (default anterior-lateral in the sample arm's frame)."""
+    pv = _pyvista()
+    both = np.vstack([render_V0, render_V1])
+    c = 0.5 * (both.min(axis=0) + both.max(axis=0))
+    ext = float(np.max(np.ptp(both, axis=0)))
+    eye = np.asarray(view, dtype=float)
+    eye /= np.linalg.norm(eye)
+    p = pv.Plotter(off_screen=True, window_size=list(size), shape=(1, 2), border=False)
+    cmax = 2e-3
+    for col, (V, d, label) in enumerate(((render_V0, depth0, "before"), (render_V1, depth1, "after"))):
+        p.subplot(0, col)
+        p.set_background(BACKGROUND)
+        surf = _polydata(pv, V, render_F)
+        surf.point_data["penetration_mm"] = 1e3 * np.minimum(d, cmax)
+        p.add_mesh(surf, scalars="penetration_mm", cmap=["#f4ede6", "#e7a08c", "#c0392b", "#7b0d0d"],
+                   clim=[0, 1e3 * cmax], smooth_shading=True,
+                   scalar_bar_args={"title": "penetration (mm)", "color": "black", "fmt": "%.1f"} if col else None,
+                   show_scalar_bar=bool(col))
+        for name, SV, SF, colour in scene:
+            p.add_mesh(_polydata(pv, SV, SF), color=colour, opacity=0.35, smooth_shading=True)
+        p.add_text(f"{title} {label}: max penetration {1e3 * float(np.max(d)) if len(d) else 0:.2f} mm",
+                   font_size=10, color="black")
+        p.camera.focal_point = c
+        p.camera.position = c + eye * 4.0 * ext
+        p.camera.up = (0.0, 0.0, 1.0)
+        p.reset_camera()
+        p.camera.zoom(1.6)
+    p.screenshot(str(path), return_img=False)
+    p.close()

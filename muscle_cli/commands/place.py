@@ -1,5 +1,342 @@
-"""`muscle place`: not built yet (issue #5); its help shows the planned usage."""
+"""`muscle place CAGE.vtu --constraints C.json -o PLACED.vtu`: physics-based placement.
 
-from muscle_cli.commands.planned import planned
+The paper's placement: hard-constrained nodes follow 6-DOF manipulators, implicit Backward
+Euler with Rayleigh stiffness damping and no gravity, the surrounding objects rigid; collisions
+of the embedded render vertices with bones (grid SDF, cached on disk) and other muscles (BVH of
+their render surface) answered by penalty springs with an offset hull, implicitly.
+Wiring only: the solver is `muscle_cli.fem.integrate`, contact `muscle_cli.fem.contact`.
+"""
 
-command = planned("place", "muscle place CAGE.vtu --constraints C.json -o PLACED.vtu [--render-out PLACED.obj] [--bone B.obj ...] [--muscle OTHER.vtu ...]", "Physics-based placement against bones (SDF) and other muscles (BVH).", 5)
+from __future__ import annotations
+
+import math
+import os
+import time
+from pathlib import Path
+
+import click
+import numpy as np
+
+from muscle_cli.commands.options import common, log, overwrite_opt, preview_opt, report_opt, units_opt
+from muscle_cli.errors import ComputeError, InputError
+
+MATERIALS = ("stvk", "corotational", "fixed_corotated", "neohookean")
+
+
+def default_cache_dir() -> Path:
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "muscle_cli" / "sdf"
+
+
+class SDFCollider:
+    """A static bone: grid SDF, trilinear value and gradient."""
+
+    def __init__(self, sdf):
+        self.sdf = sdf
+        lo = np.asarray(sdf.origin, dtype=float)
+        self.bounds = (lo, lo + sdf.voxel * (np.asarray(sdf.shape) - 1))
+
+    def phi_grad(self, P):
+        return self.sdf.value_grad(P)
+
+
+class SurfaceCollider:
+    """Another muscle's render surface, rigid during placement: BVH signed distance."""
+
+    def __init__(self, bvh, V):
+        self.bvh = bvh
+        self.bounds = (V.min(axis=0), V.max(axis=0))
+
+    def phi_grad(self, P):
+        phi, grad, _, _ = self.bvh.signed_distance(P)
+        return phi, grad
+
+
+def render_of(cage):
+    """(embed_tet, embed_weights, render ObjMesh or None): the cage's render embedding, or its
+    boundary nodes embedded with unit weights when the cage is bare."""
+    if cage.embed_tet is not None:
+        return cage.embed_tet, cage.embed_weights, cage.render
+    from muscle_cli.io.cage import boundary_faces
+
+    nodes = np.unique(boundary_faces(cage.tets))
+    first = np.full(cage.n_nodes, -1)
+    for a in range(4):
+        sel = first[cage.tets[:, a]] < 0
+        first[cage.tets[sel, a]] = np.flatnonzero(sel)
+    tet = first[nodes]
+    w = (cage.tets[tet] == nodes[:, None]).astype(np.float64)
+    return tet, w, None
+
+
+def other_surface(path: Path, units: str):
+    """(V, T) of another muscle's render surface at its current pose."""
+    from muscle_cli.io.cage import boundary_faces
+    from muscle_cli.io.meshes import read_cage_file
+
+    c = read_cage_file(path, units)
+    if c.render is not None:
+        return c.render_points(), c.render.triangles
+    return c.points, boundary_faces(c.tets)
+
+
+def _mesh_vt(path, units):
+    from muscle_cli.io.meshes import read_surface
+
+    m = read_surface(path, units, what="bone")
+    return m.vertices, m.triangles
+
+
+def _depth(contact, x, k):
+    """(k,) m: depth of each render vertex inside the colliders (0 when outside)."""
+    if contact is None:
+        return np.zeros(k)
+    p = contact.points(x)
+    d = np.zeros(len(p))
+    for col in contact.colliders:
+        phi, _ = col.phi_grad(p)
+        d = np.maximum(d, -phi)
+    return d
+
+
+def tet_volume(x, tets) -> float:
+    a = x[tets[:, 0]]
+    return float(np.einsum("ij,ij->i", x[tets[:, 1]] - a, np.cross(x[tets[:, 2]] - a, x[tets[:, 3]] - a)).sum() / 6.0)
+
+
+@click.command(context_settings={"help_option_names": ["-h", "--help"]})
+@click.argument("cage_path", metavar="CAGE.vtu", type=click.Path(dir_okay=False))
+@click.option("--constraints", "constraints_path", required=True, type=click.Path(dir_okay=False),
+              help="Constraints JSON (hard manipulators, soft, sliding).")
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="Placed cage VTU.")
+@click.option("--render-out", type=click.Path(dir_okay=False), default=None,
+              help="The placed render mesh (OBJ, the input's faces/UVs/groups kept).")
+@click.option("--bone", "bones", multiple=True, type=click.Path(dir_okay=False), help="Static bone surface (SDF). Repeatable.")
+@click.option("--muscle", "muscles", multiple=True, type=click.Path(dir_okay=False),
+              help="Another muscle's cage VTU, rigid here (BVH of its render surface). Repeatable.")
+@click.option("--material", type=click.Choice(MATERIALS), default="stvk", show_default=True)
+@click.option("--youngs", type=float, default=50e3, show_default=True, help="Young's modulus, Pa.")
+@click.option("--poisson", type=float, default=0.45, show_default=True)
+@click.option("--density", type=float, default=1060.0, show_default=True, help="kg/m^3.")
+@click.option("--dt", type=float, default=0.01, show_default=True, help="Time step, s.")
+@click.option("--duration", type=float, default=None, help="Simulated time, s (default: last key + --settle).")
+@click.option("--steps", type=int, default=None, help="Number of steps (instead of --duration).")
+@click.option("--settle", type=float, default=0.25, show_default=True, help="Time after the last key, s.")
+@click.option("--newton", type=int, default=4, show_default=True, help="Max Newton iterations per step (1: VEGA-linearised).")
+@click.option("--damping-stiffness", type=float, default=0.01, show_default=True, help="Rayleigh beta, s.")
+@click.option("--damping-mass", type=float, default=0.0, show_default=True, help="Rayleigh alpha, 1/s.")
+@click.option("--mass", type=click.Choice(["lumped", "consistent"]), default="lumped", show_default=True)
+@click.option("--quasistatic", is_flag=True, help="Drop inertia and damping (a sequence of equilibria).")
+@click.option("--collision-offset", type=float, default=0.001, show_default=True, help="Offset hull delta, m.")
+@click.option("--contact-stiffness", type=float, default=2000.0, show_default=True, help="Penalty stiffness, N/m per render vertex.")
+@click.option("--contact-damping", type=float, default=0.01, show_default=True, help="Contact damping, s (times the stiffness).")
+@click.option("--voxel", type=float, default=None, help="SDF voxel size, m (default: from the bone size).")
+@click.option("--sdf-cache", type=click.Path(file_okay=False), default=None,
+              help="Folder of cached bone SDFs (default: $XDG_CACHE_HOME/muscle_cli/sdf).")
+@click.option("--name", "muscle_name", default=None,
+              help="This muscle's name for the constraints' \"muscle\" keys (default: the cage file's stem).")
+@click.option("--fail-on-nonconvergence", is_flag=True, help="Exit 1 if any step did not converge.")
+@units_opt
+@overwrite_opt
+@report_opt
+@preview_opt
+@common
+def command(cage_path, constraints_path, output, render_out, bones, muscles, material, youngs, poisson, density, dt,
+            duration, steps, settle, newton, damping_stiffness, damping_mass, mass, quasistatic, collision_offset,
+            contact_stiffness, contact_damping, voxel, sdf_cache, muscle_name, fail_on_nonconvergence, units, overwrite,
+            report_path, preview_path):
+    """Place a muscle cage: manipulators drive its hard nodes, it deforms elastically and is
+    pushed out of bones and other muscles.
+
+    Writes the placed cage (points placed, point data `rest` the rest shape, its render sidecar)
+    and, with --render-out, the placed render mesh.
+
+    \b
+    Examples:
+      muscle place build/biceps.vtu --constraints sample_data/place_biceps.json \\
+          --bone sample_data/humerus.obj --muscle build/brachialis.vtu \\
+          -o build/biceps_placed.vtu --render-out build/biceps_placed.obj --preview build/place.png
+    """
+    from muscle_cli.io.atomic import Outputs
+    from muscle_cli.io.cage import Cage, render_sidecar, write_cage
+    from muscle_cli.io.constraints import read_constraints
+    from muscle_cli.io.meshes import read_cage_file, read_surface
+    from muscle_cli.io.report import Report
+
+    for name, v, lo in (("--youngs", youngs, 0), ("--density", density, 0), ("--dt", dt, 0),
+                        ("--contact-stiffness", contact_stiffness, 0)):
+        if not (v > lo and math.isfinite(v)):
+            raise InputError(f"{name} {v}: expected a positive number")
+    if not (-1 < poisson < 0.5):
+        raise InputError(f"--poisson {poisson}: expected a value in (-1, 0.5)")
+    if collision_offset < 0 or contact_damping < 0 or damping_stiffness < 0 or damping_mass < 0:
+        raise InputError("--collision-offset, --contact-damping, --damping-stiffness and --damping-mass must be >= 0")
+    if newton < 1:
+        raise InputError(f"--newton {newton}: expected at least 1")
+    if steps is not None and duration is not None:
+        raise InputError("--steps and --duration: give one of them")
+
+    inputs = [cage_path, constraints_path, *bones, *muscles]
+    outs = Outputs(overwrite=overwrite, inputs=inputs + [str(render_sidecar(cage_path))])
+    out_vtu = outs.add(output)
+    out_side = outs.add(render_sidecar(output), option="--output (render sidecar)")
+    out_obj = outs.add(render_out, option="--render-out")
+    out_rep = outs.add(report_path, option="--report")
+    out_png = outs.add(preview_path, option="--preview")
+
+    rep = Report("place", units)
+    cage = read_cage_file(cage_path, units)
+    rep.input("cage", cage_path)
+    cs = read_constraints(constraints_path)
+    rep.input("constraints", constraints_path)
+    name = muscle_name or Path(cage_path).stem
+    named = sorted({c.muscle for c in cs.constraints if c.muscle is not None})
+    if cs.constraints and not cs.for_muscle(name):
+        raise InputError(f"{constraints_path}: no constraint applies to muscle {name!r} (the constraints name "
+                         f"{', '.join(map(repr, named))}); pass --name to say which muscle {cage_path} is")
+    from muscle_cli.fem.constraints import bind_constraints
+    from muscle_cli.fem.terms import constraint_terms
+
+    bc = bind_constraints(cs, cage.points, name, units)
+    if len(bc.hard_nodes) == 0 and not quasistatic:
+        log.warning("no hard constraint applies to %s: the muscle is free (only contacts move it)", name)
+
+    # colliders: an SDF per bone, a BVH per other muscle; nothing built that the scene lacks
+    colliders, cnames = [], []
+    sdf_info = []
+    if bones:
+        from muscle_cli.geometry.sdf import default_voxel, load_or_build
+
+        cache = Path(sdf_cache) if sdf_cache else default_cache_dir()
+        for b in bones:
+            m = read_surface(b, units, what="bone")
+            rep.input(f"bone:{Path(b).name}", b)
+            vox = voxel if voxel else default_voxel(m.vertices)
+            pad = 4 * vox + 2 * collision_offset
+            t0 = time.perf_counter()
+            sdf, hit = load_or_build(m.vertices, m.triangles, vox, pad, cache)
+            sdf_info.append({"bone": str(b), "voxel_m": vox, "shape": list(sdf.shape), "cache_hit": bool(hit),
+                             "time_s": time.perf_counter() - t0})
+            colliders.append(SDFCollider(sdf))
+            cnames.append(Path(b).stem)
+        rep.component("sdf")
+    if muscles:
+        from muscle_cli.geometry.bvh import BVH
+
+        for mpath in muscles:
+            V, T = other_surface(Path(mpath), units)
+            rep.input(f"muscle:{Path(mpath).name}", mpath)
+            colliders.append(SurfaceCollider(BVH.build(V, T), V))
+            cnames.append(Path(mpath).stem)
+        rep.component("bvh")
+
+    from muscle_cli.fem.contact import ContactTerm
+    from muscle_cli.fem.integrate import ElementGroup, Solver, SolverError, SolverOptions
+    from muscle_cli.fem.materials import element_params, material_id
+
+    etet, ew, render = render_of(cage)
+    if render is None and (out_obj is not None or out_png is not None):
+        raise InputError(f"{cage_path}: no embedded render mesh (a bare cage), so --render-out/--preview have "
+                         "nothing to write; run muscle tetra to embed one")
+    X = cage.rest_points()
+    terms = constraint_terms(bc)
+    if terms:
+        rep.component("constraints:" + "+".join(t.name for t in terms))
+    contact = None
+    if colliders:
+        contact = ContactTerm(cage.tets, etet, ew, colliders, collision_offset, contact_stiffness,
+                              damping=contact_damping, h=dt, names=cnames)
+        terms.append(contact)
+        rep.component("contact")
+    params = element_params(cage.n_tets, material, youngs, poisson)
+    opts = SolverOptions(dt=dt, newton=newton, damping_stiffness=damping_stiffness, damping_mass=damping_mass,
+                         mass=mass, quasistatic=quasistatic)
+    solver = Solver(X, cage.tets, [ElementGroup(0, cage.n_tets, material_id(material), params)], density, opts,
+                    hard_nodes=bc.hard_nodes, hard_targets=bc.hard_targets, terms=terms, x0=cage.points)
+    last_key = max((k.time for g in bc.hard_groups + bc.soft_groups for k in g.keys), default=0.0)
+    if steps is None:
+        total = (last_key + settle) if duration is None else duration
+        steps = max(1, int(math.ceil(total / dt - 1e-9)))
+    pen_before = contact.penetration(cage.points) if contact else []
+
+    stats = []
+    t_run = time.perf_counter()
+    try:
+        for i in range(steps):
+            st = solver.step()
+            stats.append(st)
+            if log.isEnabledFor(10):
+                log.debug("step %d t=%.3f s: %d its, converged %s, active contacts %d", i + 1, st.time,
+                          st.iterations, st.converged, contact.active_count if contact else 0)
+    except SolverError as e:
+        raise ComputeError(f"{cage_path}: {e}") from None
+    run_s = time.perf_counter() - t_run
+    x = solver.x
+    hard_err = float(np.max(np.abs(x[bc.hard_nodes] - bc.hard_targets(solver.t)))) if len(bc.hard_nodes) else 0.0
+    pen_after = contact.penetration(x) if contact else []
+    v0, v1 = tet_volume(X, cage.tets), tet_volume(x, cage.tets)
+    unconverged = [i + 1 for i, s in enumerate(stats) if not s.converged]
+
+    if unconverged and fail_on_nonconvergence:
+        raise ComputeError(f"{cage_path}: {len(unconverged)} of {steps} steps did not converge (first: step "
+                           f"{unconverged[0]}, t={stats[unconverged[0] - 1].time:.3g} s, step indicator "
+                           f"{stats[unconverged[0] - 1].step_norm:.2e}); nothing written")
+    placed = Cage(x, cage.tets, rest=X, fibre=cage.fibre, region=cage.region, embed_tet=cage.embed_tet,
+                  embed_weights=cage.embed_weights, render=cage.render, point_data=cage.point_data,
+                  cell_data=cage.cell_data)
+    with outs:
+        outs.write(out_vtu, lambda p: write_cage(p, placed, units))
+        if cage.render is not None:
+            outs.write(out_side, lambda p: p.write_text(cage.render.to_text(units)))
+        if out_obj is not None:
+            placed_render = render.copy_with(cage.render_points(x))
+            outs.write(out_obj, lambda p: p.write_text(placed_render.to_text(units)))
+        if out_png is not None:
+            from muscle_cli.render import BELLY_PALE, BONE, place_preview
+
+            scene = [(Path(b).stem, *_mesh_vt(b, units), BONE) for b in bones]
+            scene += [(Path(m).stem, *other_surface(Path(m), units), BELLY_PALE) for m in muscles]
+            d0, d1 = _depth(contact, cage.points, len(etet)), _depth(contact, x, len(etet))
+            outs.write(out_png, lambda p: place_preview(p, cage.render_points(cage.points), cage.render_points(x),
+                                                        render.triangles, d0, d1, scene, title=name))
+            rep.component("preview")
+        rep["scene"] = {"cage": str(cage_path), "tets": cage.n_tets, "nodes": cage.n_nodes,
+                        "render_vertices": int(len(etet)), "hard_nodes": int(len(bc.hard_nodes)),
+                        "soft_nodes": int(len(bc.soft_nodes)), "sliding_nodes": int(len(bc.slide_nodes)),
+                        "constraints": bc.summary, "colliders": cnames, "sdf": sdf_info}
+        rep["options"] = {"material": material, "youngs_pa": youngs, "poisson": poisson, "density": density,
+                          "dt_s": dt, "newton": newton, "damping_stiffness_s": damping_stiffness,
+                          "damping_mass_per_s": damping_mass, "mass": mass, "quasistatic": quasistatic,
+                          "collision_offset_m": collision_offset, "contact_stiffness_n_per_m": contact_stiffness,
+                          "contact_damping_s": contact_damping, "linear_solver": solver.solver.method}
+        rep["steps"] = steps
+        rep["simulated_time_s"] = solver.t
+        rep["solve_time_s"] = run_s
+        rep["steps_per_s"] = steps / run_s if run_s > 0 else None
+        rep["newton_iterations"] = [s.iterations for s in stats]
+        rep["substeps"] = [s.substeps for s in stats]
+        rep["step_error_indicator"] = [s.step_norm for s in stats]
+        rep["max_residual"] = max((s.residual for s in stats if math.isfinite(s.residual)), default=None)
+        rep["converged"] = not unconverged
+        rep["unconverged_steps"] = unconverged
+        rep["energy"] = [s.elastic_energy + s.kinetic_energy for s in stats]
+        rep["max_penetration_m"] = dict(zip(cnames, pen_after))
+        rep["max_penetration_before_m"] = dict(zip(cnames, pen_before))
+        rep["volume_change"] = (v1 - v0) / v0
+        rep["inverted_tets"] = stats[-1].inverted if stats else 0
+        rep["hard_node_error_m"] = hard_err
+        rep["phase_s"] = {k: float(sum(s.phases.get(k, 0.0) for s in stats)) for k in ("elements", "assembly", "solve", "terms")}
+        for p in (out_vtu, out_side if cage.render is not None else None, out_obj, out_png):
+            if p is not None:
+                rep.output(p)
+        if out_rep is not None:
+            outs.write(out_rep, lambda p: p.write_text(rep.to_text()))
+        outs.commit()
+    pen_s = ", ".join(f"{n} {b * 1e3:.2f} -> {a * 1e3:.2f} mm" for n, b, a in zip(cnames, pen_before, pen_after))
+    click.echo(f"{output}: {steps} steps in {run_s:.2f} s ({steps / max(run_s, 1e-9):.0f} steps/s); "
+               f"volume change {100 * (v1 - v0) / v0:+.2f} %; inverted tets {rep['inverted_tets']}; "
+               f"penetration {pen_s or 'no colliders'}; "
+               f"{'all steps converged' if not unconverged else f'{len(unconverged)} steps did not converge'}")
+    if unconverged:
+        log.warning("%d of %d steps did not converge (first: step %d); see the report's step_error_indicator",
+                    len(unconverged), steps, unconverged[0])

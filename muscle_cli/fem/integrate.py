@@ -82,6 +82,7 @@ class ElementGroup:
 class Term(Protocol):
     """An extra energy term on node positions (soft/sliding constraints, contact).
 
+    ``begin_step(x_n, h)`` (optional) is called once at the start of each (sub)step.
     ``begin_iteration(x, t)`` refreshes whatever is held fixed within one Newton iteration
     (closest points, active contact sets). ``energy(x)`` (J) must be consistent with what
     ``add`` differentiates. ``add(x, grad, node_blocks, tet_blocks)`` adds its gradient into
@@ -345,6 +346,8 @@ class Solver:
         h = t1 - t_n
         ctx = {"h": h, "t1": t1, "x_n": x_n, "x_tilde": x_n + h * v_n}
         for term in self.terms:
+            if hasattr(term, "begin_step"):
+                term.begin_step(x_n, h)
             term.begin_iteration(x_n, t1)
         # linearised step from x_n with the hard DOFs' motion prescribed
         self._elements(x_n, t1, True, self.project)

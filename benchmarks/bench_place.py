@@ -1,0 +1,117 @@
+"""Placement benchmark (issue #5): the paper's scene on the sample arm.
+
+Biceps cage of about 400 tets (and 5,000), its origin tip fixed and about 15 nodes of its
+insertion tip on a moving manipulator (the sample placement keys), the humerus as an SDF bone,
+the brachialis (its render surface) as a BVH muscle, penalty contact with a 1 mm offset hull,
+dt 0.01 s, StVK, Rayleigh stiffness 0.01 s. Steps/s = 1 / median step time over the run (after a
+warm-up step that pays numba's cache load and PARDISO's analysis); the split is the share of step
+time in elastic work (element kernels + assembly), contact and constraint terms, and the linear
+solve.
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+sys.path.insert(0, str(ROOT))
+SAMPLE = ROOT / "sample_data"
+
+
+def _cage(tmp: Path, name: str, target: int) -> Path:
+    from muscle_cli.cli import main
+
+    out = tmp / f"{name}.vtu"
+    try:
+        main(["tetra", str(SAMPLE / f"{name}.obj"), "-o", str(out), "--target-tets", str(target), "-q"])
+    except SystemExit as e:
+        if e.code:
+            raise
+    return out
+
+
+def scene(target: int, tmp: Path, newton: int):
+    from muscle_cli.commands.place import SDFCollider, SurfaceCollider, other_surface
+    from muscle_cli.fem.constraints import bind_constraints
+    from muscle_cli.fem.contact import ContactTerm
+    from muscle_cli.fem.integrate import ElementGroup, Solver, SolverOptions
+    from muscle_cli.fem.materials import element_params, material_id
+    from muscle_cli.geometry.bvh import BVH
+    from muscle_cli.geometry.sdf import default_voxel, load_or_build
+    from muscle_cli.io.cage import read_cage
+    from muscle_cli.io.constraints import parse_constraints
+    from muscle_cli.io.meshes import read_surface
+
+    bic = read_cage(_cage(tmp, "biceps", target))
+    bra = _cage(tmp, "brachialis", target)
+    place = json.loads((SAMPLE / "place_biceps.json").read_text())
+    ins = place["constraints"][1]["select"]["sphere"]
+    # grow the insertion sphere until it holds about 15 cage nodes (the paper's 15 hard constraints)
+    c = np.array(ins["center"])
+    d = np.sort(np.linalg.norm(bic.points - c, axis=1))
+    ins["radius"] = float(d[14] + 1e-6)
+    cs = parse_constraints(place, SAMPLE / "place_biceps.json")
+    bc = bind_constraints(cs, bic.points, "biceps")
+    hum = read_surface(SAMPLE / "humerus.obj")
+    sdf, _ = load_or_build(hum.vertices, hum.triangles, default_voxel(hum.vertices), 0.01, tmp / "sdf")
+    V, T = other_surface(bra, "m")
+    colliders = [SDFCollider(sdf), SurfaceCollider(BVH.build(V, T), V)]
+    contact = ContactTerm(bic.tets, bic.embed_tet, bic.embed_weights, colliders, 0.001, 2000.0, damping=0.01, h=0.01)
+    params = element_params(bic.n_tets, "stvk", 50e3, 0.45)
+    s = Solver(bic.points, bic.tets, [ElementGroup(0, bic.n_tets, material_id("stvk"), params)], 1060.0,
+               SolverOptions(dt=0.01, newton=newton, damping_stiffness=0.01), hard_nodes=bc.hard_nodes,
+               hard_targets=bc.hard_targets, terms=[contact])
+    return bic, bc, contact, s
+
+
+def run() -> str:
+    rows = []
+    with tempfile.TemporaryDirectory() as td:
+        tmp = Path(td)
+        for target in (400, 5000):
+            for newton in (1, 3):
+                bic, bc, contact, s = scene(target, tmp, newton)
+                s.step()  # warm-up
+                times, act = [], []
+                ph = {"elements": 0.0, "assembly": 0.0, "solve": 0.0, "terms": 0.0}
+                for _ in range(74):
+                    t0 = time.perf_counter()
+                    st = s.step()
+                    times.append(time.perf_counter() - t0)
+                    act.append(contact.active_count)
+                    for k in ph:
+                        ph[k] += st.phases[k]
+                tot = sum(times)
+                pen = contact.penetration(s.x)
+                rows.append(f"| {bic.n_tets:,} | {len(bc.hard_nodes)} | {newton} | {1 / statistics.median(times):,.0f} | "
+                            f"{len(times) / tot:,.0f} | {int(np.median(act))} (max {max(act)}) | "
+                            f"{(ph['elements'] + ph['assembly']) / tot:.0%} / {ph['terms'] / tot:.0%} / {ph['solve'] / tot:.0%} | "
+                            f"{pen[0] * 1e3:.2f} / {pen[1] * 1e3:.2f} |")
+                print(rows[-1], flush=True)
+    return "\n".join([
+        "## Placement: the paper's scene (issue #5)",
+        "",
+        "Sample biceps cage (tetra --target-tets), origin fixed, ~15 insertion nodes on the sample manipulator "
+        "(0.5 s of keys, then held), humerus SDF, brachialis render surface in a BVH, penalty contact 2,000 N/m with a "
+        "1 mm offset hull and 0.01 s contact damping, StVK E = 50 kPa, nu = 0.45, dt 0.01 s, Rayleigh stiffness 0.01 s; "
+        "75 steps. The paper: 400 tets, 15 hard constraints, 100 collision constraints, ~15 fps.",
+        "",
+        "| tets | hard nodes | Newton its | steps/s (median) | steps/s (mean) | active contacts | elastic / contact+terms / solve | end penetration humerus / brachialis (mm) |",
+        "|---|---|---|---|---|---|---|---|",
+        *rows,
+        "",
+        "Target: >= 1,000 steps/s at ~400 tets.",
+        "",
+    ])
+
+
+if __name__ == "__main__":
+    print(run())

@@ -1,0 +1,146 @@
+"""Penalty contact with an offset hull, on the embedded render vertices (the paper's method;
+REFERENCES "Contact").
+
+Each render vertex ``p = sum_j w_j x_j`` (its tet's four nodes, barycentric weights ``w``) with
+signed distance ``phi(p)`` to a collider (negative inside) feels, when ``phi < delta``, the
+spring energy ``k/2 (delta - phi)^2``. Its gradient is spread to the cage nodes by ``w``; the
+Hessian is the Gauss-Newton ``k (w w^T) (x) (n n^T)`` with ``n = grad phi``, always PSD.
+Damping: ``k c/(2h) ((p - p_n) . n)^2`` on the active vertices (``c`` in s, like Rayleigh's beta),
+so the spring's dampened force is applied implicitly. The paper applies the spring to the closest
+cage node; spreading it by the barycentric weights is the consistent generalisation.
+
+A collider is anything with ``phi_grad(P) -> (phi (k,), grad (k,3))``: a grid SDF for static
+bones, a BVH of another muscle's surface for dynamic ones.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class ContactTerm:
+    """Penalty contact of one body's embedded render vertices against a list of colliders.
+
+    embed_tet (k,) int64 and embed_weights (k,4) float64 place the render vertices in the cage
+    (the cage's tets (m,4) int64); ``offset`` delta in m, ``stiffness`` k in N/m, ``damping`` c
+    in s; ``margin`` (m): vertices farther than offset + margin from every collider at the start
+    of an iteration are skipped until the next one (they cannot reach the hull within a step
+    whose motion is below the margin; the solver's steps are far smaller).
+    """
+
+    name = "contact"
+
+    def __init__(self, tets, embed_tet, embed_weights, colliders, offset: float, stiffness: float,
+                 damping: float = 0.0, h: float = 0.01, margin: float | None = None, names=None):
+        self.tets = np.ascontiguousarray(tets, dtype=np.int64)
+        self.etet = np.ascontiguousarray(embed_tet, dtype=np.int64)
+        self.w = np.ascontiguousarray(embed_weights, dtype=np.float64)
+        self.nodes = self.tets[self.etet]            # (k,4) cage nodes of each render vertex
+        self.colliders = list(colliders)
+        self.names = list(names) if names is not None else [f"collider{i}" for i in range(len(self.colliders))]
+        self.delta = float(offset)
+        self.k = float(stiffness)
+        self.c = float(damping)
+        self.h = float(h)
+        self.margin = 5.0 * self.delta + 1e-3 if margin is None else float(margin)
+        self.cand: list[np.ndarray] = [np.zeros(0, dtype=np.int64) for _ in self.colliders]
+        self.n_fixed: list[np.ndarray] = [np.zeros((0, 3)) for _ in self.colliders]
+        self.p_start = None
+        self.active_count = 0
+
+    def points(self, x: np.ndarray, idx=None) -> np.ndarray:
+        """(k,3) m: render vertex positions for cage positions x (n,3)."""
+        if idx is None:
+            return np.einsum("kj,kjd->kd", self.w, x[self.nodes])
+        return np.einsum("kj,kjd->kd", self.w[idx], x[self.nodes[idx]])
+
+    def begin_step(self, x_n: np.ndarray, h: float) -> None:
+        """Candidate vertices per collider, once per (sub)step: those within offset + margin
+        (the margin bounds how far a vertex can travel in one step; the solver's steps are far
+        smaller than the default 5 offsets + 1 mm)."""
+        p = self.points(x_n)
+        self.p_start = p
+        self.h = float(h)
+        for ci, col in enumerate(self.colliders):
+            pre = np.arange(len(p))
+            box = getattr(col, "bounds", None)
+            if box is not None:  # cheap broad phase: only vertices near the collider's box
+                lo, hi = box
+                r = self.delta + self.margin
+                pre = np.flatnonzero(np.all((p >= lo - r) & (p <= hi + r), axis=1))
+            phi, _ = col.phi_grad(p[pre]) if len(pre) else (np.zeros(0), np.zeros((0, 3)))
+            self.cand[ci] = pre[phi < self.delta + self.margin]
+
+    def begin_iteration(self, x: np.ndarray, t: float) -> None:
+        """Contact normals of the candidates at the iteration's positions (held fixed in the
+        damping term within the iteration)."""
+        if self.p_start is None:
+            self.begin_step(x, self.h)
+        for ci, col in enumerate(self.colliders):
+            idx = self.cand[ci]
+            if len(idx):
+                _, g = col.phi_grad(self.points(x, idx))
+                self.n_fixed[ci] = g
+            else:
+                self.n_fixed[ci] = np.zeros((0, 3))
+
+    def _per_collider(self, x):
+        for ci, col in enumerate(self.colliders):
+            idx = self.cand[ci]
+            if len(idx) == 0:
+                continue
+            p = self.points(x, idx)
+            phi, g = col.phi_grad(p)
+            yield ci, idx, p, phi, g
+
+    def energy(self, x: np.ndarray) -> float:
+        e = 0.0
+        for ci, idx, p, phi, g in self._per_collider(x):
+            pen = np.maximum(self.delta - phi, 0.0)
+            e += 0.5 * self.k * float(pen @ pen)
+            if self.c:
+                act = pen > 0
+                d = np.einsum("ij,ij->i", p[act] - self.p_start[idx[act]], self.n_fixed[ci][act])
+                e += 0.5 * self.k * self.c / self.h * float(d @ d)
+        return e
+
+    def add(self, x, grad, node_blocks):
+        e = 0.0
+        blocks = []
+        active = 0
+        for ci, idx, p, phi, g in self._per_collider(x):
+            pen = self.delta - phi
+            act = pen > 0
+            if not act.any():
+                continue
+            ia = idx[act]
+            pa, ga, pen_a = p[act], g[act], pen[act]
+            active += len(ia)
+            e += 0.5 * self.k * float(pen_a @ pen_a)
+            f = -self.k * pen_a[:, None] * ga                   # dE/dp
+            coef = np.full(len(ia), self.k)
+            if self.c:
+                nf = self.n_fixed[ci][act]
+                d = np.einsum("ij,ij->i", pa - self.p_start[ia], nf)
+                e += 0.5 * self.k * self.c / self.h * float(d @ d)
+                f += (self.k * self.c / self.h * d)[:, None] * nf
+            w = self.w[ia]
+            np.add.at(grad, self.nodes[ia].ravel(), (w[:, :, None] * f[:, None, :]).reshape(-1, 3))
+            # Gauss-Newton blocks: k (w w^T) (x) (n n^T) (+ damping k c/h (w w^T) (x) (n_f n_f^T))
+            nn = coef[:, None, None] * np.einsum("ki,kj->kij", ga, ga)
+            if self.c:
+                nf = self.n_fixed[ci][act]
+                nn += (self.k * self.c / self.h) * np.einsum("ki,kj->kij", nf, nf)
+            B = np.einsum("ka,kb,kij->kaibj", w, w, nn).reshape(-1, 12, 12)
+            blocks.append((self.etet[ia], B))
+        self.active_count = active
+        return e, blocks
+
+    def penetration(self, x: np.ndarray) -> list[float]:
+        """Max depth (m, >= 0) of the render vertices inside each collider at positions x."""
+        p = self.points(x)
+        out = []
+        for col in self.colliders:
+            phi, _ = col.phi_grad(p)
+            out.append(float(max(0.0, -phi.min())) if len(phi) else 0.0)
+        return out

@@ -1,0 +1,109 @@
+"""Penalty contact on embedded points: derivatives, and a block pressed onto a plane stays out."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from meshgen import box_tets
+from muscle_cli.fem.contact import ContactTerm
+from muscle_cli.fem.integrate import ElementGroup, Solver, SolverOptions
+from muscle_cli.fem.materials import element_params, material_id
+
+
+class Plane:
+    """phi = z - z0 (negative below): exact gradient, so Gauss-Newton is the exact Hessian."""
+
+    def __init__(self, z0):
+        self.z0 = z0
+
+    def phi_grad(self, P):
+        g = np.zeros_like(P)
+        g[:, 2] = 1.0
+        return P[:, 2] - self.z0, g
+
+
+class Sphere:
+    def __init__(self, c, r):
+        self.c, self.r = np.asarray(c, float), r
+
+    def phi_grad(self, P):
+        d = P - self.c
+        n = np.linalg.norm(d, axis=1)
+        return n - self.r, d / n[:, None]
+
+
+def _embedded(X, T, rng, k=40):
+    """k random points inside random tets: their tets and barycentric weights."""
+    tet = rng.integers(0, len(T), size=k)
+    w = rng.dirichlet(np.ones(4), size=k)
+    return tet, w
+
+
+@pytest.mark.parametrize("collider", [Plane(0.02), Sphere([0.05, 0.05, -0.03], 0.06)])
+def test_contact_gradient_matches_finite_differences(collider):
+    X, T = box_tets(2, 2, 2, size=(0.1, 0.1, 0.1))
+    rng = np.random.default_rng(0)
+    tet, w = _embedded(X, T, rng)
+    term = ContactTerm(T, tet, w, [collider], offset=0.003, stiffness=700.0, damping=0.01, h=0.01)
+    x = X + rng.normal(scale=0.002, size=X.shape)
+    term.begin_step(X, 0.01)
+    term.begin_iteration(x, 0.0)
+    g = np.zeros_like(x)
+    e, blocks = term.add(x, g, np.zeros((len(x), 3, 3)))
+    assert term.active_count > 5 and e == pytest.approx(term.energy(x), rel=1e-14)
+    # central differences with step 1e-7 m: truncation ~ (1e-7)^2 * |third derivative|, round-off
+    # ~ 1e-16 * E / 1e-7; both far below 1e-6 of the gradient's scale
+    fd = np.zeros_like(x)
+    eps = 1e-7
+    for i in range(len(x)):
+        for d in range(3):
+            xp, xm = x.copy(), x.copy()
+            xp[i, d] += eps
+            xm[i, d] -= eps
+            fd[i, d] = (term.energy(xp) - term.energy(xm)) / (2 * eps)
+    assert np.max(np.abs(fd - g)) < 1e-6 * np.max(np.abs(g))
+    if isinstance(collider, Plane):
+        # the plane's normal is constant: the Gauss-Newton Hessian is exact
+        n = len(x)
+        H = np.zeros((3 * n, 3 * n))
+        for tidx, B in blocks:
+            for t_, b in zip(tidx, B):
+                dofs = (3 * T[t_][:, None] + np.arange(3)).ravel()
+                H[np.ix_(dofs, dofs)] += b
+        v = rng.normal(size=3 * n)
+        gp, gm = np.zeros_like(x), np.zeros_like(x)
+        term.add((x.ravel() + 1e-7 * v).reshape(-1, 3), gp, np.zeros((n, 3, 3)))
+        term.add((x.ravel() - 1e-7 * v).reshape(-1, 3), gm, np.zeros((n, 3, 3)))
+        Hv = (gp - gm).ravel() / 2e-7
+        # valid while no vertex crosses the hull within +-1e-7 m (none does for this seed)
+        assert np.max(np.abs(Hv - H @ v)) < 1e-5 * np.max(np.abs(H @ v))
+
+
+def test_block_pressed_onto_plane_stays_within_offset():
+    """A soft block whose top is driven 2 cm down towards a rigid floor: the embedded bottom
+    points stop at the offset hull (minus what the penalty lets through)."""
+    X, T = box_tets(3, 3, 2, size=(0.06, 0.06, 0.04), origin=(0, 0, 0.01))
+    top = np.flatnonzero(X[:, 2] > 0.05 - 1e-9)
+    bottom_nodes = np.flatnonzero(X[:, 2] < 0.01 + 1e-9)
+    # embed the bottom nodes themselves (weight 1 on the node in one of its tets)
+    tet = np.array([np.flatnonzero((T == i).any(axis=1))[0] for i in bottom_nodes])
+    w = (T[tet] == bottom_nodes[:, None]).astype(float)
+    term = ContactTerm(T, tet, w, [Plane(0.0)], offset=0.002, stiffness=2e4, damping=0.0)
+
+    def targets(t):
+        out = X[top].copy()
+        out[:, 2] -= 0.02 * min(t / 0.2, 1.0)
+        return out
+
+    s = Solver(X, T, [ElementGroup(0, len(T), material_id("fixed_corotated"),
+                                   element_params(len(T), "fixed_corotated", 2e4, 0.3))], 1000.0,
+               SolverOptions(dt=0.01, newton=8, damping_stiffness=0.02), hard_nodes=top, hard_targets=targets,
+               terms=[term])
+    for _ in range(40):
+        st = s.step()
+    z = s.x[bottom_nodes, 2]
+    # without contact the bottom would sink to -0.01 m; with it the points sit near the hull:
+    # above 0 (no penetration) and within 1 mm under the 2 mm offset (penalty compliance)
+    assert z.min() > 0.0 and z.min() < 0.002 and z.max() < 0.0025, (z.min(), z.max())
+    assert st.converged and st.inverted == 0
