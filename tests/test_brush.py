@@ -36,8 +36,10 @@ def test_brush_moves_along_normals_only_inside_radius():
     assert np.allclose(r2[~out] - np.linalg.norm(V[~out], axis=1), 0.003 * w, atol=2e-6)
     n = vertex_normals(V, T)
     # area-weighted normals of a subdivision-3 icosphere (edges ~0.16 rad) deviate from the
-    # radial direction by O(edge^2): up to 3.5e-3 measured, a wrong normal would be O(1) off
-    assert np.allclose(n, V / 0.05, atol=5e-3)
+    # radial direction by O(edge^2): 0.68 degrees at most measured; a wrong (unweighted, flipped
+    # or unnormalised) normal is off by degrees to 180
+    ang = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", n, V / 0.05), -1, 1)))
+    assert ang.max() < 1.0 and np.allclose(np.linalg.norm(n, axis=1), 1.0)
 
 
 def test_brush_cli_keeps_file_and_units(cli, tmp_path):
