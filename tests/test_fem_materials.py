@@ -535,6 +535,220 @@ def test_muscle_energy_closed_form_integral_and_continuity():
 
 
 # ----------------------------------------------------------------------------------------------
+# fast paths (STVK, COROTATIONAL) against the SVD route
+# ----------------------------------------------------------------------------------------------
+FAST = ["stvk", "corotational"]
+# Both routes are backward-stable evaluations of the same function of F (closed form vs
+# signed-SVD eigensystem), so they differ by round-off: a few eps times the conditioning of what
+# is computed (|F|^2 for StVK's E and S, 1/(s_i + s_j) for dR/dF, at most ~30 for the F below);
+# observed <= 2e-14. 1e-12 leaves a wide margin and still catches any wrong or missing term (an
+# O(1) relative error). Energies and stresses are compared relative to max(|value|, 1e-3 mu):
+# both routes carry an absolute error ~eps (mu + lam) |F|^2 |E|, which is no longer small
+# relative to an energy ~mu |E|^2 once |E| -> 0 (rest shape, pure rotations).
+RTOL_ROUTE = 1e-12
+
+
+def _svd_route_point(name, F, prm, project):
+    return K._material_point_impl(F, M.material_id(name), prm, None, None, True, project, False)
+
+
+def _fast_region_fs(name, rng, count):
+    """F = U diag(s) V^T in the fast-path region of ``name`` (det F > 0; STVK: s >= c + 0.05,
+    c = 0.2), from strong compression (where the projection removes most of dP/dF) to stretch
+    2.5 (COROTATIONAL, which has no clamp: 0.1 to 4), plus I + 0.3 noise."""
+    lo, hi = (0.25, 2.5) if name == "stvk" else (0.1, 4.0)
+    out = []
+    seeds = itertools.count(500)
+    while len(out) < count:
+        if len(out) % 3 == 2:
+            F = np.eye(3) + 0.3 * rng.standard_normal((3, 3))
+            s = np.linalg.svd(F, compute_uv=False)
+            if np.linalg.det(F) <= 0 or s.min() < lo:
+                continue
+        else:
+            F = _f_with_sigma(rng.uniform(lo, hi, 3), next(seeds))
+        out.append(F)
+    return np.array(out)
+
+
+def _routes(name, F, prm):
+    """Which route each F takes: True for the fast path (probe of the dispatch itself)."""
+    scratch = [np.empty((3, 3)) for _ in range(3)]
+    return np.array([K._fast_material(M.material_id(name), np.ascontiguousarray(f), prm[i],
+                                      *scratch)[0] for i, f in enumerate(F)])
+
+
+def _rel_rows(a, b, floor):
+    """Per-element max |a - b| / max(max |b|, floor)."""
+    a = a.reshape(len(a), -1)
+    b = b.reshape(len(b), -1)
+    return np.abs(a - b).max(1) / np.maximum(np.abs(b).max(1), floor)
+
+
+@pytest.mark.parametrize("name", FAST)
+@pytest.mark.parametrize("project", [K.PROJECT_NONE, K.PROJECT_CLAMP])
+@pytest.mark.parametrize("nu", [NU, -0.3])
+def test_fast_path_matches_svd_route(name, project, nu):
+    """Random F in the fast-path region; nu = -0.3 gives lam < 0 (the PSD arguments of the fast
+    paths need only mu > 0 and a positive bulk modulus lam + 2 mu / 3)."""
+    rng = np.random.default_rng(21)
+    Fs = _fast_region_fs(name, rng, 240)
+    k = len(Fs)
+    prm = M.element_params(k, name, E_BELLY, nu)
+    mu = prm[0, K.MU]
+    assert _routes(name, Fs, prm).all()
+    psi, P, D = K.material_point(Fs, M.material_id(name), prm, None, None, True, project)
+    psi0, P0, D0 = _svd_route_point(name, Fs, prm, project)
+    assert _rel_rows(psi, psi0, 1e-3 * mu).max() < RTOL_ROUTE
+    assert _rel_rows(P, P0, 1e-3 * mu).max() < RTOL_ROUTE
+    assert _rel_rows(D, D0, 1e-300).max() < RTOL_ROUTE
+    assert np.array_equal(D, D.transpose(0, 2, 1))
+    if project:
+        w = np.linalg.eigvalsh(D)
+        # PSD up to round-off relative to the projected matrix itself (also where the
+        # projection removes most of dP/dF: those are rebuilt from the positive modes)
+        assert (w[:, 0] >= -1e-12 * np.maximum(np.abs(w).max(1), 1e-300)).all()
+        w0 = np.linalg.eigvalsh(K.material_point(Fs, M.material_id(name), prm)[2])
+        scale = np.abs(w0).max(1)
+        assert (w0[:, 0] < -1e-6 * scale).sum() > 20  # the projection was exercised
+        psd = w0[:, 0] >= 1e-9 * scale
+        _, _, D_unproj = K.material_point(Fs[psd], M.material_id(name), prm[psd])
+        assert np.array_equal(D[psd], D_unproj)  # a PSD dP/dF is left unchanged, bitwise
+
+
+@pytest.mark.parametrize("name", FAST)
+def test_fast_path_special_states(name):
+    """Rest shape, pure rotations, two equal and three nearly equal singular values: the same
+    values as the SVD route (tolerance as above); at rest energy and stress vanish exactly. For
+    a rotation both are round-off (~eps (mu + lam)), so they are compared against the unit-strain
+    scale mu + lam."""
+    prm1 = _params(name)
+    scale = prm1[0, K.MU] + prm1[0, K.LAM]
+    Fs = [np.eye(3)] + [_rot(s) for s in range(4)]
+    Fs += [_f_with_sigma((1.2, 1.2 + 1e-9, 0.8), s) for s in range(4)]
+    Fs += [_f_with_sigma((1.2, 1.2, 0.8), s) for s in range(4)]
+    Fs += [_f_with_sigma((0.9, 0.9 + 1e-12, 0.9 - 1e-12), s) for s in range(4)]
+    Fs = np.array(Fs)
+    prm = np.repeat(prm1, len(Fs), 0)
+    assert _routes(name, Fs, prm).all()
+    for project in (K.PROJECT_NONE, K.PROJECT_CLAMP):
+        psi, P, D = K.material_point(Fs, M.material_id(name), prm, None, None, True, project)
+        psi0, P0, D0 = _svd_route_point(name, Fs, prm, project)
+        assert psi[0] == 0.0 and np.all(P[0] == 0.0)
+        assert _rel_rows(psi, psi0, scale).max() < RTOL_ROUTE
+        assert _rel_rows(P, P0, scale).max() < RTOL_ROUTE
+        assert _rel_rows(D, D0, 1e-300).max() < RTOL_ROUTE
+
+
+@pytest.mark.parametrize("name", FAST)
+def test_fast_path_elements_match_svd_route(name):
+    """Element level (energy, gradient, Hessian unprojected and projected), and the fast path's
+    own consistency: energy-only equals element_terms' energy bitwise, parallel equals serial."""
+    X, T = _grid(3, seed=6)
+    Dmi, vol = M.rest_state(X, T)
+    rng = np.random.default_rng(4)
+    m = len(T)
+    h = 0.01 / 3
+    # F ~ I + 0.1 noise per element plus a small global stretch/shear: about 3/4 of the element
+    # Hessians are indefinite (projection exercised), the rest PSD
+    x = X @ (np.eye(3) + 0.03 * rng.standard_normal((3, 3))).T + 0.07 * h * rng.standard_normal(
+        X.shape)
+    prm = _params(name, m)
+    mat = M.material_id(name)
+    Ds = np.stack([x[T[:, a]] - x[T[:, 0]] for a in (1, 2, 3)], -1)
+    assert _routes(name, Ds @ Dmi, prm).all()
+    e_scale = prm[0, K.MU] * vol.max() * 1e-3
+    for project in (False, True):
+        fast = K.element_terms(x, T, Dmi, vol, mat, prm, None, None, True, project, False)
+        ref = K._element_terms_impl(x, T, Dmi, vol, mat, prm, None, None, True, project, False,
+                                    None, False)
+        assert _rel_rows(fast[0], ref[0], e_scale).max() < RTOL_ROUTE
+        assert _rel_rows(fast[1], ref[1], 1e-300).max() < RTOL_ROUTE
+        assert _rel_rows(fast[2], ref[2], 1e-300).max() < RTOL_ROUTE
+        assert np.array_equal(fast[2], fast[2].transpose(0, 2, 1))
+        par = K.element_terms(x, T, Dmi, vol, mat, prm, None, None, True, project, True)
+        for u, v in zip(fast, par):
+            assert np.array_equal(u, v)
+    assert np.array_equal(K.element_energy(x, T, Dmi, vol, mat, prm, parallel=False), fast[0])
+    grad_only = K.element_terms(x, T, Dmi, vol, mat, prm, want_hessian=False, parallel=False)
+    assert np.array_equal(grad_only[0], fast[0]) and np.array_equal(grad_only[1], fast[1])
+
+
+def test_fast_path_dispatch_and_fd_near_the_clamp():
+    """The SVD route is taken near and past the StVK clamp (margin 1e-8 relative on c^2), for
+    inverted elements and (corotational) nearly singular ones; FD checks hold on both sides.
+    Across the switch the values are continuous (the clamped energy is C1 at the clamp)."""
+    c = 0.2
+    prm = _params("stvk")
+    probes = {
+        (1.1, 0.9, c * 1.01): True,
+        (1.1, 0.9, c * (1 + 1e-10)): False,
+        (1.1, 0.9, c * (1 - 1e-10)): False,
+        (1.1, 0.9, 0.5 * c): False,
+        (1.1, 0.9, -0.5): False,
+        (1.1, 0.9, -0.05): False,
+    }
+    for sig, fast in probes.items():
+        F = _f_with_sigma(sig, 5)[None]
+        assert _routes("stvk", F, prm)[0] == fast, sig
+    prm_c = _params("corotational")
+    for sig, fast in {(1.1, 0.9, 0.5): True, (1.1, 0.9, -0.5): False,
+                      (1.0, 1.0, 1e-10): False}.items():
+        assert _routes("corotational", _f_with_sigma(sig, 6)[None], prm_c)[0] == fast, sig
+    # continuity across the switch: just outside the margin (fast) vs just inside (SVD)
+    F_fast = _f_with_sigma((1.1, 0.9, c * (1 + 4e-8)), 7)
+    F_svd = _f_with_sigma((1.1, 0.9, c * (1 + 1e-9)), 7)
+    assert _routes("stvk", np.array([F_fast, F_svd]), np.repeat(prm, 2, 0)).tolist() == [
+        True, False]
+    pa, Pa, Da = _point("stvk", F_fast, prm)
+    pb, Pb, _ = _point("stvk", F_svd, prm)
+    d = np.abs(F_fast - F_svd).max()  # ~1e-8 c
+    assert abs(pa - pb) <= 10 * np.abs(Pa).max() * d
+    assert np.abs(Pa - Pb).max() <= 10 * np.abs(Da).max() * d
+    # FD on both sides of the clamp (0.03 away: the FD argument of the module docstring holds),
+    # inverted and deep in the clamped region: all but the first take the SVD route
+    for sig in [(1.1, 0.9, c + 0.03), (1.1, 0.9, c - 0.03), (1.2, 0.8, -0.4), (0.9, 0.12, 0.1)]:
+        for seed in range(2):
+            F = _f_with_sigma(sig, 31 + seed)
+            assert _routes("stvk", F[None], prm)[0] == (sig[2] > c)
+            eg, eh = _fd_check("stvk", F, prm)
+            assert eg < RTOL_FD and eh < RTOL_FD, (sig, eg, eh)
+    for sig in [(1.3, 0.9, 0.6), (1.2, 0.8, -0.4)]:
+        F = _f_with_sigma(sig, 41)
+        assert _routes("corotational", F[None], prm_c)[0] == (sig[2] > 0)
+        eg, eh = _fd_check("corotational", F, prm_c)
+        assert eg < RTOL_FD and eh < RTOL_FD, (sig, eg, eh)
+
+
+def test_eigh3_matches_numpy():
+    """The 3x3 symmetric eigensolver behind the SVD route (closed-form start + Jacobi polish):
+    reconstruction, orthogonality and eigenvalues to a few eps (Jacobi is backward stable, so
+    |A - V diag(l) V^T| ~ eps |A|; 1e-14 is ~50 eps), including equal and nearly equal
+    eigenvalues, diagonal and zero matrices."""
+    rng = np.random.default_rng(3)
+    R = Rotation.random(200, random_state=4).as_matrix()
+    sets = [rng.standard_normal((200, 3)),
+            np.array([1.0, 1.0, 1.0]) + 1e-9 * rng.standard_normal((200, 3)),
+            np.array([1.0, 1.0, 2.0]) + 1e-12 * rng.standard_normal((200, 3)),
+            np.tile([3.0, 3.0, -1.0], (200, 1)),
+            np.array([1e-12, 1.0, 2.0]) * np.exp(rng.standard_normal((200, 3)))]
+    mats = [np.einsum("eij,ej,ekj->eik", R, lam, R) for lam in sets]
+    mats.append(np.array([np.diag(d) for d in rng.standard_normal((20, 3))]))
+    mats.append(np.zeros((2, 3, 3)))
+    V = np.empty((3, 3))
+    for A in mats:
+        for a in A:
+            a = 0.5 * (a + a.T)
+            w = a.copy()
+            K._eigh3(w, V)
+            lam = np.diag(w).copy()
+            scale = max(np.abs(a).max(), 1e-300)
+            assert np.abs(V @ np.diag(lam) @ V.T - a).max() <= 1e-14 * scale
+            assert np.abs(V.T @ V - np.eye(3)).max() <= 1e-14
+            assert np.abs(np.sort(lam) - np.linalg.eigvalsh(a)).max() <= 1e-14 * scale
+
+
+# ----------------------------------------------------------------------------------------------
 # materials.py API
 # ----------------------------------------------------------------------------------------------
 def test_lame_and_validation():

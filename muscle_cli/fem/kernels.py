@@ -45,6 +45,22 @@ have one inherent non-smooth set: an inverted element with two singular values o
 and opposite sign (``s_i + s_j = 0``), where the rotation is ambiguous and the twist eigenvalue
 diverges; it is guarded (``|s_i + s_j| >= 1e-12``) and the projection clamps it. The PSD projection clamps these eigenvalues at 0 (the exact nearest PSD ``dP/dF``, and
 the element Hessian ``(dF/dx)^T dP/dF (dF/dx)`` is PSD iff ``dP/dF`` is, dF/dx having rank 9).
+The symmetric 3x3 eigenproblems (F^T F for the SVD, the 3x3 Hessian in s) use a closed-form start
+polished by cyclic Jacobi (:func:`_eigh3`, as accurate as Jacobi alone); the element Hessians of
+the isotropic materials (and MUSCLE's isotropic part) are assembled by node blocks in the frame
+of U (:func:`_iso_blocks`) rather than as 9 rank-1 updates of 12x12.
+
+Fast paths (STVK and COROTATIONAL; section "Closed-form fast paths" below): where the SVD adds
+nothing the same energies are evaluated in closed form: unclamped StVK with ``det F > 0`` from
+``E = (F^T F - I)/2`` (stress ``P = F S``, Hessian by node-pair blocks), and the corotational
+model with ``det F > 0`` through the polar decomposition by scaled Newton iteration (exact tangent
+``dR = R [w]x``, ``(tr(S) I - S) w = axial(R^T dF - dF^T R)``). Their eigensystem is the SVD
+route's, so the projection is decided without eigenvalues (a 3x3 LDL^T) and, where needed, only
+the negative modes are computed (one symmetric 3x3 eigensolve) and subtracted. The choice of
+route depends only on F and the parameters: energies are bitwise the same in every mode, and
+equal to the SVD route's to round-off (tests/test_fem_materials.py). Elements near or past the
+clamp, inverted or nearly singular elements, and projections that remove most of dP/dF take the
+SVD route.
 
 For the muscle, the fibre term adds ``psi''(lambda) (n a0^T)(n a0^T) + psi'(lambda)/lambda
 (I - n n^T) (x) a0 a0^T``, ``n = F a0 / lambda`` (``psi' >= 0`` always). Projection (per-element
@@ -114,6 +130,9 @@ _DEN_EPS = 1e-12
 _TIE = 1e-9
 _NO_CLAMP = -1.0e300
 _INV_SQRT2 = 1.0 / math.sqrt(2.0)
+# Jacobi rotations with |a_pq| below this times |a_qq - a_pp| use t = a_pq / (a_qq - a_pp), c = 1:
+# there 1 + t^2 rounds to 1, so the full formula gives the same t and c = 1 (to 1e-18).
+_JAC_SMALL = 1e-9
 
 # Pairs (i, j) with the third index k, in a fixed order.
 _PI = (0, 0, 1)
@@ -227,6 +246,306 @@ def _jacobi_eigh(A, V, n):
 
 
 @njit(**_JIT)
+def _jacobi3(A, V):
+    """Cyclic Jacobi eigensolver for a symmetric (3, 3) float64 ``A``, unrolled (same sweep order
+    (0,1), (0,2), (1,2) and stopping rule as :func:`_jacobi_eigh`; rotations in the closed form
+    ``a_pp -= t a_pq``, ``a_qq += t a_pq`` of Numerical Recipes). On return A's diagonal holds the
+    eigenvalues and V (3, 3) the eigenvectors as columns."""
+    a00 = A[0, 0]
+    a11 = A[1, 1]
+    a22 = A[2, 2]
+    a01 = A[0, 1]
+    a02 = A[0, 2]
+    a12 = A[1, 2]
+    v00 = 1.0
+    v01 = 0.0
+    v02 = 0.0
+    v10 = 0.0
+    v11 = 1.0
+    v12 = 0.0
+    v20 = 0.0
+    v21 = 0.0
+    v22 = 1.0
+    for _sweep in range(60):
+        off = a01 * a01 + a02 * a02 + a12 * a12
+        dia = a00 * a00 + a11 * a11 + a22 * a22
+        if off <= 1e-34 * dia or off < 1e-300:
+            break
+        if a01 != 0.0:
+            d = a11 - a00
+            if abs(a01) < _JAC_SMALL * abs(d):
+                t = a01 / d
+                c = 1.0
+                s = t
+            else:
+                t = 2.0 * a01 / (abs(d) + math.sqrt(d * d + 4.0 * a01 * a01))
+                if d < 0.0:
+                    t = -t
+                c = 1.0 / math.sqrt(t * t + 1.0)
+                s = t * c
+            a00 -= t * a01
+            a11 += t * a01
+            a01 = 0.0
+            x = a02
+            a02 = c * x - s * a12
+            a12 = s * x + c * a12
+            x = v00
+            v00 = c * x - s * v01
+            v01 = s * x + c * v01
+            x = v10
+            v10 = c * x - s * v11
+            v11 = s * x + c * v11
+            x = v20
+            v20 = c * x - s * v21
+            v21 = s * x + c * v21
+        if a02 != 0.0:
+            d = a22 - a00
+            if abs(a02) < _JAC_SMALL * abs(d):
+                t = a02 / d
+                c = 1.0
+                s = t
+            else:
+                t = 2.0 * a02 / (abs(d) + math.sqrt(d * d + 4.0 * a02 * a02))
+                if d < 0.0:
+                    t = -t
+                c = 1.0 / math.sqrt(t * t + 1.0)
+                s = t * c
+            a00 -= t * a02
+            a22 += t * a02
+            a02 = 0.0
+            x = a01
+            a01 = c * x - s * a12
+            a12 = s * x + c * a12
+            x = v00
+            v00 = c * x - s * v02
+            v02 = s * x + c * v02
+            x = v10
+            v10 = c * x - s * v12
+            v12 = s * x + c * v12
+            x = v20
+            v20 = c * x - s * v22
+            v22 = s * x + c * v22
+        if a12 != 0.0:
+            d = a22 - a11
+            if abs(a12) < _JAC_SMALL * abs(d):
+                t = a12 / d
+                c = 1.0
+                s = t
+            else:
+                t = 2.0 * a12 / (abs(d) + math.sqrt(d * d + 4.0 * a12 * a12))
+                if d < 0.0:
+                    t = -t
+                c = 1.0 / math.sqrt(t * t + 1.0)
+                s = t * c
+            a11 -= t * a12
+            a22 += t * a12
+            a12 = 0.0
+            x = a01
+            a01 = c * x - s * a02
+            a02 = s * x + c * a02
+            x = v01
+            v01 = c * x - s * v02
+            v02 = s * x + c * v02
+            x = v11
+            v11 = c * x - s * v12
+            v12 = s * x + c * v12
+            x = v21
+            v21 = c * x - s * v22
+            v22 = s * x + c * v22
+    A[0, 0] = a00
+    A[1, 1] = a11
+    A[2, 2] = a22
+    A[0, 1] = a01
+    A[1, 0] = a01
+    A[0, 2] = a02
+    A[2, 0] = a02
+    A[1, 2] = a12
+    A[2, 1] = a12
+    V[0, 0] = v00
+    V[0, 1] = v01
+    V[0, 2] = v02
+    V[1, 0] = v10
+    V[1, 1] = v11
+    V[1, 2] = v12
+    V[2, 0] = v20
+    V[2, 1] = v21
+    V[2, 2] = v22
+
+
+
+@njit(**_JIT)
+def _eigh3(A, V):
+    """Symmetric (3, 3) eigensolver, same contract as :func:`_jacobi3` (A's diagonal receives the
+    eigenvalues, V the eigenvectors as columns), about twice as fast: a closed-form start
+    (trigonometric eigenvalues of the deviator, eigenvectors of the two extreme eigenvalues from
+    cross products of the rows of ``dev A - mu I``) whose basis Q is then polished by
+    :func:`_jacobi3` on ``Q^T A Q``. The polish is what fixes the accuracy: Jacobi is backward
+    stable from any orthonormal start, so the result is as accurate as plain Jacobi on A (a
+    poor start only costs more sweeps, e.g. near-equal eigenvalues)."""
+    a00 = A[0, 0]
+    a11 = A[1, 1]
+    a22 = A[2, 2]
+    a01 = A[0, 1]
+    a02 = A[0, 2]
+    a12 = A[1, 2]
+    q = (a00 + a11 + a22) / 3.0
+    b00 = a00 - q
+    b11 = a11 - q
+    b22 = a22 - q
+    p2 = (b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * (a01 * a01 + a02 * a02 + a12 * a12)) / 6.0
+    if not p2 > 1e-300:
+        # a multiple of the identity (or nan): plain Jacobi (a no-op for the former)
+        _jacobi3(A, V)
+        return
+    p = math.sqrt(p2)
+    det = (b00 * (b11 * b22 - a12 * a12) - a01 * (a01 * b22 - a12 * a02)
+           + a02 * (a01 * a12 - b11 * a02))
+    r = det / (2.0 * p2 * p)
+    if r > 1.0:
+        r = 1.0
+    elif r < -1.0:
+        r = -1.0
+    phi = math.acos(r) / 3.0
+    # the eigenvalue farther from the other two first: the largest when r >= 0, else the smallest
+    m_hi = 2.0 * p * math.cos(phi)
+    m_lo = 2.0 * p * math.cos(phi + 2.0943951023931957)
+    if r >= 0.0:
+        m1 = m_hi
+        m2 = m_lo
+    else:
+        m1 = m_lo
+        m2 = m_hi
+    # v: eigenvector of m1, the largest of the three cross products of rows of B - m1 I
+    x0 = b00 - m1
+    x1 = b11 - m1
+    x2 = b22 - m1
+    c0x = a01 * a12 - a02 * x1
+    c0y = a02 * a01 - x0 * a12
+    c0z = x0 * x1 - a01 * a01
+    c1x = a01 * x2 - a02 * a12
+    c1y = a02 * a02 - x0 * x2
+    c1z = x0 * a12 - a01 * a02
+    c2x = x1 * x2 - a12 * a12
+    c2y = a12 * a02 - a01 * x2
+    c2z = a01 * a12 - x1 * a02
+    n0 = c0x * c0x + c0y * c0y + c0z * c0z
+    n1 = c1x * c1x + c1y * c1y + c1z * c1z
+    n2 = c2x * c2x + c2y * c2y + c2z * c2z
+    if n0 >= n1 and n0 >= n2:
+        vx = c0x
+        vy = c0y
+        vz = c0z
+        nv = n0
+    elif n1 >= n2:
+        vx = c1x
+        vy = c1y
+        vz = c1z
+        nv = n1
+    else:
+        vx = c2x
+        vy = c2y
+        vz = c2z
+        nv = n2
+    if not nv > 1e-300:
+        _jacobi3(A, V)
+        return
+    inv = 1.0 / math.sqrt(nv)
+    vx *= inv
+    vy *= inv
+    vz *= inv
+    # u: eigenvector of m2 the same way, made orthogonal to v
+    x0 = b00 - m2
+    x1 = b11 - m2
+    x2 = b22 - m2
+    c0x = a01 * a12 - a02 * x1
+    c0y = a02 * a01 - x0 * a12
+    c0z = x0 * x1 - a01 * a01
+    c1x = a01 * x2 - a02 * a12
+    c1y = a02 * a02 - x0 * x2
+    c1z = x0 * a12 - a01 * a02
+    c2x = x1 * x2 - a12 * a12
+    c2y = a12 * a02 - a01 * x2
+    c2z = a01 * a12 - x1 * a02
+    n0 = c0x * c0x + c0y * c0y + c0z * c0z
+    n1 = c1x * c1x + c1y * c1y + c1z * c1z
+    n2 = c2x * c2x + c2y * c2y + c2z * c2z
+    if n0 >= n1 and n0 >= n2:
+        ux = c0x
+        uy = c0y
+        uz = c0z
+    elif n1 >= n2:
+        ux = c1x
+        uy = c1y
+        uz = c1z
+    else:
+        ux = c2x
+        uy = c2y
+        uz = c2z
+    d = ux * vx + uy * vy + uz * vz
+    ux -= d * vx
+    uy -= d * vy
+    uz -= d * vz
+    nu = ux * ux + uy * uy + uz * uz
+    if not nu > 1e-20 * max(n0, max(n1, n2)):
+        # no usable second vector (two near-equal eigenvalues): any unit vector orthogonal to v
+        ax = abs(vx)
+        ay = abs(vy)
+        az = abs(vz)
+        if ax <= ay and ax <= az:
+            ux = 1.0 - vx * vx
+            uy = -vx * vy
+            uz = -vx * vz
+        elif ay <= az:
+            ux = -vy * vx
+            uy = 1.0 - vy * vy
+            uz = -vy * vz
+        else:
+            ux = -vz * vx
+            uy = -vz * vy
+            uz = 1.0 - vz * vz
+        nu = ux * ux + uy * uy + uz * uz
+    inv = 1.0 / math.sqrt(nu)
+    ux *= inv
+    uy *= inv
+    uz *= inv
+    wx = vy * uz - vz * uy
+    wy = vz * ux - vx * uz
+    wz = vx * uy - vy * ux
+    # polish: Jacobi on Q^T A Q, Q = [v, u, w]
+    avx = a00 * vx + a01 * vy + a02 * vz
+    avy = a01 * vx + a11 * vy + a12 * vz
+    avz = a02 * vx + a12 * vy + a22 * vz
+    aux = a00 * ux + a01 * uy + a02 * uz
+    auy = a01 * ux + a11 * uy + a12 * uz
+    auz = a02 * ux + a12 * uy + a22 * uz
+    awx = a00 * wx + a01 * wy + a02 * wz
+    awy = a01 * wx + a11 * wy + a12 * wz
+    awz = a02 * wx + a12 * wy + a22 * wz
+    A[0, 0] = vx * avx + vy * avy + vz * avz
+    A[1, 1] = ux * aux + uy * auy + uz * auz
+    A[2, 2] = wx * awx + wy * awy + wz * awz
+    t01 = 0.5 * ((ux * avx + uy * avy + uz * avz) + (vx * aux + vy * auy + vz * auz))
+    t02 = 0.5 * ((wx * avx + wy * avy + wz * avz) + (vx * awx + vy * awy + vz * awz))
+    t12 = 0.5 * ((wx * aux + wy * auy + wz * auz) + (ux * awx + uy * awy + uz * awz))
+    A[0, 1] = t01
+    A[1, 0] = t01
+    A[0, 2] = t02
+    A[2, 0] = t02
+    A[1, 2] = t12
+    A[2, 1] = t12
+    _jacobi3(A, V)
+    # V <- Q V
+    for k in range(3):
+        e0 = V[0, k]
+        e1 = V[1, k]
+        e2 = V[2, k]
+        V[0, k] = vx * e0 + ux * e1 + wx * e2
+        V[1, k] = vy * e0 + uy * e1 + wy * e2
+        V[2, k] = vz * e0 + uz * e1 + wz * e2
+
+
+
+@njit(**_JIT)
 def _swap_cols(V, C, a, b):
     t = C[a, a]
     C[a, a] = C[b, b]
@@ -241,13 +560,14 @@ def _swap_cols(V, C, a, b):
 def _svd3(F, U, s, V, C):
     """Rotation-variant SVD ``F = U diag(s) V^T`` of a (3, 3) float64 matrix: U, V proper
     rotations, ``s[0] >= s[1] >= |s[2]|`` with the sign of det F carried by ``s[2]``.
-    ``C`` (3, 3) is scratch. V from a Jacobi eigensolve of F^T F, U by Gram-Schmidt on F V."""
+    ``C`` (3, 3) is scratch. V from the eigensolve (:func:`_eigh3`) of F^T F, U by Gram-Schmidt
+    on F V."""
     for i in range(3):
         for j in range(i, 3):
             acc = F[0, i] * F[0, j] + F[1, i] * F[1, j] + F[2, i] * F[2, j]
             C[i, j] = acc
             C[j, i] = acc
-    _jacobi_eigh(C, V, 3)
+    _eigh3(C, V)
     if C[0, 0] < C[1, 1]:
         _swap_cols(V, C, 0, 1)
     if C[0, 0] < C[2, 2]:
@@ -580,9 +900,13 @@ def _is_psd9(M9, L):
 @njit(**_JIT)
 def _material(mat, F, prm, a0, act, want_h, proj, P, lams, Qs,
               U, V, C, s, g, H, E3, flip, twist, w, M9, V9):
-    """Energy density (returned), first Piola-Kirchhoff stress P (3, 3) and, when want_h, the
-    eigensystem of dP/dF as ``nt`` terms lams[k] * vec(Qs[k]) vec(Qs[k])^T (nt returned).
-    Terms are orthonormal except for the unprojected muscle (iso 9 + fibre 3 terms)."""
+    """Energy density, first Piola-Kirchhoff stress P (3, 3) and, when want_h, the
+    eigensystem of dP/dF as ``nt`` terms lams[k] * vec(Qs[k]) vec(Qs[k])^T. Returns
+    (psi, nt, structured). Terms are orthonormal except for the unprojected muscle (iso 9 +
+    fibre 3 terms). ``structured``: terms 0..8 are the isotropic eigensystem in its usual layout
+    (lams[0:3] on ``U diag(E3[:, k]) V^T``, then flip and twist per pair), so that the element
+    Hessian can be assembled by :func:`_iso_blocks` (False after PROJECT_EXACT's 9x9
+    eigensolve)."""
     mu = prm[MU]
     lam = prm[LAM]
     _svd3(F, U, s, V, C)
@@ -596,7 +920,7 @@ def _material(mat, F, prm, a0, act, want_h, proj, P, lams, Qs,
         for i in range(3):
             for j in range(3):
                 C[i, j] = H[i, j]
-        _jacobi_eigh(C, E3, 3)
+        _eigh3(C, E3)
         for k in range(3):
             lams[k] = C[k, k]
             for i in range(3):
@@ -677,6 +1001,7 @@ def _material(mat, F, prm, a0, act, want_h, proj, P, lams, Qs,
                     Qs[11, 2, j] = kz * a0[j]
                 nt = 12
 
+    structured = True
     if want_h and proj != PROJECT_NONE:
         neg = False
         for k in range(nt):
@@ -696,21 +1021,856 @@ def _material(mat, F, prm, a0, act, want_h, proj, P, lams, Qs,
                         Qs[k, a // 3, a % 3] = V9[a, k]
                 nt = 9
                 neg = False
+                structured = False
         if neg:
             # isotropic: exact projection (orthonormal eigensystem); muscle PROJECT_CLAMP: the
             # isotropic part and the fibre term projected separately (psi'' clamped at 0).
             for k in range(nt):
                 if lams[k] < 0.0:
                     lams[k] = 0.0
-    return psi, nt
+    return psi, nt, structured
+
+
+# ----------------------------------------------------------------------------------------------
+# Closed-form fast paths (STVK, COROTATIONAL): no SVD where none is needed
+# ----------------------------------------------------------------------------------------------
+# The fast paths evaluate the *same* energies in closed form where the SVD route adds nothing:
+#
+# - STVK when det F > 0 and every singular value exceeds the clamp c (smallest eigenvalue of
+#   C = F^T F above c^2, tested by an LDL^T of C - t I with a small relative and absolute margin
+#   on t = c^2, so a value within round-off of the clamp takes the SVD route): then the invertible
+#   StVK is plain StVK, ``Psi = mu E:E + lam/2 tr(E)^2``, ``P = F S``, ``S = 2 mu E + lam tr(E) I``,
+#   and ``dP/dF[dF] = dF S + F (2 mu sym(F^T dF) + lam tr(F^T dF) I)``. With ``g_a`` the
+#   shape-function gradients (rows of Dm^-1 for nodes 1..3, ``g_0 = -(g_1 + g_2 + g_3)``) the
+#   element Hessian's node blocks are ``K_ab = vol [mu (g_a.g_b) F F^T + mu (F g_b)(F g_a)^T +
+#   lam (F g_a)(F g_b)^T + (g_a^T S g_b) I]``.
+# - COROTATIONAL when det F > 0 (and F is not nearly singular): ``R`` is the polar rotation, found
+#   by Higham's scaled Newton iteration ``X <- (zeta X + X^-T / zeta) / 2`` run to round-off
+#   instead of by the SVD; ``S = sym(R^T F)``, ``Z = tr S - 3``, ``Psi = mu |S - I|^2 + lam/2 Z^2``,
+#   ``P = 2 mu (F - R) + lam Z R``. The exact tangent: ``dR = R [w]x`` with
+#   ``G w = a(dF)``, ``G = tr(S) I - S`` (eigenvalues s_i + s_j > 0) and
+#   ``a(dF) = axial(R^T dF - dF^T R)``, so ``dP/dF = 2 mu I + lam vec(R) vec(R)^T +
+#   (lam Z - 2 mu) A^T G^-1 A`` (A the 3x9 matrix of a). Node blocks: ``K_ab = vol [2 mu
+#   (g_a.g_b) I + lam (R g_a)(R g_b)^T + (lam Z - 2 mu) N_a^T G^-1 N_b]``, ``N_a = [g_a]x R^T``.
+#
+# In both cases the eigensystem of dP/dF is the SVD route's (same values, same modes), so
+# projection changes nothing when dP/dF is PSD, which is tested without eigenvalues:
+# COROTATIONAL's only possibly negative eigenvalues are the twists
+# ``2 (mu (s_i + s_j) + lam Z - 2 mu) / (s_i + s_j)``, all >= 0 iff ``mu G + (lam Z - 2 mu) I``
+# is PSD (LDL^T of a 3x3, exact); STVK is PSD when S is (LDL^T; the material part
+# ``2 mu |dE|^2 + lam tr(dE)^2`` is PSD for mu > 0 and a positive bulk modulus lam + 2 mu / 3,
+# which element_params guarantees, and the geometric part S:(dF^T dF) is PSD iff S is). Elements that fail (about half of them
+# near the rest shape: compression makes twists negative) get the eigensystem (STVK: the SVD
+# route's svd3 + closed-form pair eigenvalues; COROTATIONAL: one 3x3 eigensolve of S, whose
+# eigenvectors are V) and the negative modes are subtracted from the unprojected Hessian,
+# ``H - sum_{lambda_k < 0} lambda_k g_k g_k^T`` = clamping them in the eigensystem sum; nothing
+# is subtracted for the few PSD elements with an indefinite S (STVK, ~3%), so an already PSD
+# Hessian is returned unchanged. Where the negative part outweighs the positive one (strong
+# compression), subtracting would leave a round-off error that is large against the small
+# result, so the Hessian is rebuilt from the positive modes by the SVD route instead. Energy and
+# stress always come from the fast path, so the energy never depends on the mode or the
+# projection flag.
+# STVK fast path: smallest eigenvalue of C above t = c^2 (1 + _FAST_REL) + _FAST_ABS tr C. The
+# LDL^T is backward stable (success means C + dC - t I is PD, |dC| ~ 1e-15 |C|), so the absolute
+# margin keeps rounding from passing a clamped element, and the relative one keeps elements
+# within 1e-8 of the clamp on the SVD route (the two routes agree there to O(1e-16) anyway: the
+# clamped energy is C1 and differs from plain StVK by O((c - s)^2)).
+_FAST_REL = 1e-8
+_FAST_ABS = 1e-13
+_POLAR_DET = 1e-9       # corotational fast path needs det F > this * |F|_F^3 ...
+_POLAR_NF = 1e-6        # ... and |F|_F^2 > this: then s_i + s_j > 2e-12 (the SVD route's guard)
+_POLAR_MAXIT = 40
+_POLAR_UNSCALE = 0.1    # squared step below which the Newton scaling is switched off
+_POLAR_TOL = 1e-18      # squared Frobenius step at which the iteration has converged
+
+
+@njit(**_JIT)
+def _pd3(a00, a01, a02, a11, a12, a22):
+    """True when the symmetric 3x3 matrix is positive definite (all LDL^T pivots > 0; nan
+    gives False)."""
+    if not a00 > 0.0:
+        return False
+    l1 = a01 / a00
+    d1 = a11 - l1 * a01
+    if not d1 > 0.0:
+        return False
+    t = a12 - l1 * a02
+    d2 = a22 - a02 * a02 / a00 - t * t / d1
+    return d2 > 0.0
+
+
+@njit(**_JIT)
+def _stvk_fast(F, mu, lam, c, P, S):
+    """Plain StVK where no singular value is clamped and det F > 0: returns (ok, psi); when ok,
+    fills P and S (second Piola-Kirchhoff stress)."""
+    f00 = F[0, 0]
+    f01 = F[0, 1]
+    f02 = F[0, 2]
+    f10 = F[1, 0]
+    f11 = F[1, 1]
+    f12 = F[1, 2]
+    f20 = F[2, 0]
+    f21 = F[2, 1]
+    f22 = F[2, 2]
+    c00 = f00 * f00 + f10 * f10 + f20 * f20
+    c11 = f01 * f01 + f11 * f11 + f21 * f21
+    c22 = f02 * f02 + f12 * f12 + f22 * f22
+    c01 = f00 * f01 + f10 * f11 + f20 * f21
+    c02 = f00 * f02 + f10 * f12 + f20 * f22
+    c12 = f01 * f02 + f11 * f12 + f21 * f22
+    t = c * c * (1.0 + _FAST_REL) + _FAST_ABS * (c00 + c11 + c22)
+    if not _pd3(c00 - t, c01, c02, c11 - t, c12, c22 - t):
+        return False, 0.0
+    det = (f00 * (f11 * f22 - f12 * f21) - f01 * (f10 * f22 - f12 * f20)
+           + f02 * (f10 * f21 - f11 * f20))
+    if not det > 0.0:
+        return False, 0.0
+    # E = (H + H^T + H^T H) / 2 with H = F - I: no cancellation against the identity in C
+    h00 = f00 - 1.0
+    h11 = f11 - 1.0
+    h22 = f22 - 1.0
+    e00 = h00 + 0.5 * (h00 * h00 + f10 * f10 + f20 * f20)
+    e11 = h11 + 0.5 * (f01 * f01 + h11 * h11 + f21 * f21)
+    e22 = h22 + 0.5 * (f02 * f02 + f12 * f12 + h22 * h22)
+    e01 = 0.5 * (f01 + f10 + h00 * f01 + f10 * h11 + f20 * f21)
+    e02 = 0.5 * (f02 + f20 + h00 * f02 + f10 * f12 + f20 * h22)
+    e12 = 0.5 * (f12 + f21 + f01 * f02 + h11 * f12 + f21 * h22)
+    tr = e00 + e11 + e22
+    psi = (mu * (e00 * e00 + e11 * e11 + e22 * e22 + 2.0 * (e01 * e01 + e02 * e02 + e12 * e12))
+           + 0.5 * lam * tr * tr)
+    m2 = 2.0 * mu
+    lt = lam * tr
+    s00 = m2 * e00 + lt
+    s11 = m2 * e11 + lt
+    s22 = m2 * e22 + lt
+    s01 = m2 * e01
+    s02 = m2 * e02
+    s12 = m2 * e12
+    S[0, 0] = s00
+    S[1, 1] = s11
+    S[2, 2] = s22
+    S[0, 1] = s01
+    S[1, 0] = s01
+    S[0, 2] = s02
+    S[2, 0] = s02
+    S[1, 2] = s12
+    S[2, 1] = s12
+    for i in range(3):
+        fi0 = F[i, 0]
+        fi1 = F[i, 1]
+        fi2 = F[i, 2]
+        P[i, 0] = fi0 * s00 + fi1 * s01 + fi2 * s02
+        P[i, 1] = fi0 * s01 + fi1 * s11 + fi2 * s12
+        P[i, 2] = fi0 * s02 + fi1 * s12 + fi2 * s22
+    return True, psi
+
+
+@njit(**_JIT)
+def _polar_newton(F, R):
+    """Polar rotation R of F (det F > 0) by Higham's scaled Newton iteration (Frobenius
+    scaling while the step is above 0.3, then plain Newton, which near convergence is cheaper
+    per step and loses at most a fraction of a step; stops once the step is below 1e-9, where
+    the quadratic convergence leaves an error far below round-off). Returns False when it does
+    not converge (the caller then takes the SVD route)."""
+    x00 = F[0, 0]
+    x01 = F[0, 1]
+    x02 = F[0, 2]
+    x10 = F[1, 0]
+    x11 = F[1, 1]
+    x12 = F[1, 2]
+    x20 = F[2, 0]
+    x21 = F[2, 1]
+    x22 = F[2, 2]
+    # the first step is about -(C - I)/2 in the rotated frame: skip the scaling when that is
+    # already small (the scaled step costs two divisions and two square roots more)
+    d = 0.0
+    for i in range(3):
+        for j in range(3):
+            cij = F[0, i] * F[0, j] + F[1, i] * F[1, j] + F[2, i] * F[2, j]
+            if i == j:
+                cij -= 1.0
+            d += cij * cij
+    scale = 0.25 * d >= _POLAR_UNSCALE
+    for _it in range(_POLAR_MAXIT):
+        # cofactors: X^-T = cof(X) / det X
+        c00 = x11 * x22 - x12 * x21
+        c01 = x12 * x20 - x10 * x22
+        c02 = x10 * x21 - x11 * x20
+        c10 = x02 * x21 - x01 * x22
+        c11 = x00 * x22 - x02 * x20
+        c12 = x01 * x20 - x00 * x21
+        c20 = x01 * x12 - x02 * x11
+        c21 = x02 * x10 - x00 * x12
+        c22 = x00 * x11 - x01 * x10
+        det = x00 * c00 + x01 * c01 + x02 * c02
+        if not det > 0.0:
+            return False
+        if scale:
+            nx = (x00 * x00 + x01 * x01 + x02 * x02 + x10 * x10 + x11 * x11 + x12 * x12
+                  + x20 * x20 + x21 * x21 + x22 * x22)
+            nc = (c00 * c00 + c01 * c01 + c02 * c02 + c10 * c10 + c11 * c11 + c12 * c12
+                  + c20 * c20 + c21 * c21 + c22 * c22)
+            # zeta = sqrt(|X^-1|_F / |X|_F), |X^-1|_F = |cof X|_F / det
+            zeta = math.sqrt(math.sqrt(nc / nx) / det)
+            a = 0.5 * zeta
+            b = 0.5 / (zeta * det)
+        else:
+            a = 0.5
+            b = 0.5 / det
+        y00 = a * x00 + b * c00
+        y01 = a * x01 + b * c01
+        y02 = a * x02 + b * c02
+        y10 = a * x10 + b * c10
+        y11 = a * x11 + b * c11
+        y12 = a * x12 + b * c12
+        y20 = a * x20 + b * c20
+        y21 = a * x21 + b * c21
+        y22 = a * x22 + b * c22
+        d = ((y00 - x00) ** 2 + (y01 - x01) ** 2 + (y02 - x02) ** 2
+             + (y10 - x10) ** 2 + (y11 - x11) ** 2 + (y12 - x12) ** 2
+             + (y20 - x20) ** 2 + (y21 - x21) ** 2 + (y22 - x22) ** 2)
+        x00 = y00
+        x01 = y01
+        x02 = y02
+        x10 = y10
+        x11 = y11
+        x12 = y12
+        x20 = y20
+        x21 = y21
+        x22 = y22
+        if d < _POLAR_UNSCALE:
+            scale = False
+        if d < _POLAR_TOL:
+            R[0, 0] = x00
+            R[0, 1] = x01
+            R[0, 2] = x02
+            R[1, 0] = x10
+            R[1, 1] = x11
+            R[1, 2] = x12
+            R[2, 0] = x20
+            R[2, 1] = x21
+            R[2, 2] = x22
+            return True
+    return False
+
+
+@njit(**_JIT)
+def _corot_fast(F, mu, lam, P, R, S):
+    """Linear corotational through the polar decomposition (det F > 0): returns (ok, psi);
+    when ok, fills P, R and S = sym(R^T F)."""
+    f00 = F[0, 0]
+    f01 = F[0, 1]
+    f02 = F[0, 2]
+    f10 = F[1, 0]
+    f11 = F[1, 1]
+    f12 = F[1, 2]
+    f20 = F[2, 0]
+    f21 = F[2, 1]
+    f22 = F[2, 2]
+    det = (f00 * (f11 * f22 - f12 * f21) - f01 * (f10 * f22 - f12 * f20)
+           + f02 * (f10 * f21 - f11 * f20))
+    nf = (f00 * f00 + f01 * f01 + f02 * f02 + f10 * f10 + f11 * f11 + f12 * f12
+          + f20 * f20 + f21 * f21 + f22 * f22)
+    if not (det > _POLAR_DET * nf * math.sqrt(nf) and nf > _POLAR_NF):
+        return False, 0.0
+    if not _polar_newton(F, R):
+        return False, 0.0
+    for i in range(3):
+        for j in range(i, 3):
+            a = R[0, i] * F[0, j] + R[1, i] * F[1, j] + R[2, i] * F[2, j]
+            b = R[0, j] * F[0, i] + R[1, j] * F[1, i] + R[2, j] * F[2, i]
+            S[i, j] = 0.5 * (a + b)
+            S[j, i] = S[i, j]
+    d0 = S[0, 0] - 1.0
+    d1 = S[1, 1] - 1.0
+    d2 = S[2, 2] - 1.0
+    Z = d0 + d1 + d2
+    psi = (mu * (d0 * d0 + d1 * d1 + d2 * d2
+                 + 2.0 * (S[0, 1] * S[0, 1] + S[0, 2] * S[0, 2] + S[1, 2] * S[1, 2]))
+           + 0.5 * lam * Z * Z)
+    m2 = 2.0 * mu
+    lz = lam * Z
+    for i in range(3):
+        for j in range(3):
+            P[i, j] = m2 * (F[i, j] - R[i, j]) + lz * R[i, j]
+    return True, psi
+
+
+@njit(**_JIT)
+def _corot_ginv(S, mu, lam, Gi):
+    """Gi (3, 3) = (lam Z - 2 mu) G^-1, G = tr(S) I - S, Z = tr S - 3."""
+    trS = S[0, 0] + S[1, 1] + S[2, 2]
+    g00 = trS - S[0, 0]
+    g11 = trS - S[1, 1]
+    g22 = trS - S[2, 2]
+    g01 = -S[0, 1]
+    g02 = -S[0, 2]
+    g12 = -S[1, 2]
+    i00 = g11 * g22 - g12 * g12
+    i01 = g02 * g12 - g01 * g22
+    i02 = g01 * g12 - g02 * g11
+    i11 = g00 * g22 - g02 * g02
+    i12 = g01 * g02 - g00 * g12
+    i22 = g00 * g11 - g01 * g01
+    det = g00 * i00 + g01 * i01 + g02 * i02
+    cw = (lam * (trS - 3.0) - 2.0 * mu) / det
+    Gi[0, 0] = cw * i00
+    Gi[1, 1] = cw * i11
+    Gi[2, 2] = cw * i22
+    Gi[0, 1] = cw * i01
+    Gi[1, 0] = cw * i01
+    Gi[0, 2] = cw * i02
+    Gi[2, 0] = cw * i02
+    Gi[1, 2] = cw * i12
+    Gi[2, 1] = cw * i12
+
+
+@njit(**_JIT)
+def _fast_psd(mat, S, mu, lam):
+    """Is the fast path's dP/dF PSD (projection would change nothing)? Exact for COROTATIONAL;
+    for STVK sufficient (S PD), and the few PSD cases with an indefinite S (about 3% near rest)
+    are found by the eigensystem in :func:`_stvk_project`, which then subtracts nothing."""
+    if mat == COROTATIONAL:
+        trS = S[0, 0] + S[1, 1] + S[2, 2]
+        cw = lam * (trS - 3.0) - 2.0 * mu
+        return _pd3(mu * (trS - S[0, 0]) + cw, -mu * S[0, 1], -mu * S[0, 2],
+                    mu * (trS - S[1, 1]) + cw, -mu * S[1, 2], mu * (trS - S[2, 2]) + cw)
+    return _pd3(S[0, 0], S[0, 1], S[0, 2], S[1, 1], S[1, 2], S[2, 2])
+
+
+@njit(**_JIT)
+def _stvk_dpdf(F, S, mu, lam, M9):
+    """M9 = dP/dF of plain StVK: dP_ij/dF_kl = d_ik S_lj + mu ((F F^T)_ik d_jl + F_il F_kj) +
+    lam F_ij F_kl (row-major vec, exactly symmetric)."""
+    for a in range(9):
+        i = a // 3
+        j = a % 3
+        for b in range(a, 9):
+            k = b // 3
+            l = b % 3
+            t = lam * F[i, j] * F[k, l] + mu * F[i, l] * F[k, j]
+            if j == l:
+                t += mu * (F[i, 0] * F[k, 0] + F[i, 1] * F[k, 1] + F[i, 2] * F[k, 2])
+            if i == k:
+                t += S[l, j]
+            M9[a, b] = t
+            M9[b, a] = t
+
+
+@njit(**_JIT)
+def _corot_dpdf(R, S, mu, lam, M9, Gi, A):
+    """M9 = dP/dF of linear corotational (exact tangent): 2 mu I + lam vec(R) vec(R)^T +
+    A^T ((lam Z - 2 mu) G^-1) A, column (k, l) of A (3, 9) = e_l x R[k, :]."""
+    _corot_ginv(S, mu, lam, Gi)
+    for k in range(3):
+        r0 = R[k, 0]
+        r1 = R[k, 1]
+        r2 = R[k, 2]
+        c = 3 * k
+        A[0, c] = 0.0
+        A[1, c] = -r2
+        A[2, c] = r1
+        A[0, c + 1] = r2
+        A[1, c + 1] = 0.0
+        A[2, c + 1] = -r0
+        A[0, c + 2] = -r1
+        A[1, c + 2] = r0
+        A[2, c + 2] = 0.0
+    for a in range(9):
+        ga0 = Gi[0, 0] * A[0, a] + Gi[0, 1] * A[1, a] + Gi[0, 2] * A[2, a]
+        ga1 = Gi[1, 0] * A[0, a] + Gi[1, 1] * A[1, a] + Gi[1, 2] * A[2, a]
+        ga2 = Gi[2, 0] * A[0, a] + Gi[2, 1] * A[1, a] + Gi[2, 2] * A[2, a]
+        ra = lam * R[a // 3, a % 3]
+        for b in range(a, 9):
+            t = ra * R[b // 3, b % 3] + ga0 * A[0, b] + ga1 * A[1, b] + ga2 * A[2, b]
+            if a == b:
+                t += 2.0 * mu
+            M9[a, b] = t
+            M9[b, a] = t
+
+
+@njit(**_JIT)
+def _node0_blocks(e, hess_out):
+    """Complete the upper triangle of hess_out[e] from its node blocks (a, b), 1 <= a <= b <= 3
+    (full 3x3 blocks): K_0b = -sum_a K_ab (g_0 = -(g_1 + g_2 + g_3) and the blocks are bilinear
+    in (g_a, g_b)), K_00 = -sum_b K_0b (upper triangle)."""
+    for b in range(1, 4):
+        for i in range(3):
+            for j in range(3):
+                acc = 0.0
+                for a in range(1, 4):
+                    if a <= b:
+                        acc += hess_out[e, 3 * a + i, 3 * b + j]
+                    else:
+                        acc += hess_out[e, 3 * b + j, 3 * a + i]
+                hess_out[e, i, 3 * b + j] = -acc
+    for i in range(3):
+        for j in range(i, 3):
+            hess_out[e, i, j] = -(hess_out[e, i, 3 + j] + hess_out[e, i, 6 + j]
+                                  + hess_out[e, i, 9 + j])
+
+
+@njit(**_JIT)
+def _mirror12(e, hess_out):
+    """Lower triangle of hess_out[e] := upper (exactly symmetric output)."""
+    for i in range(12):
+        for j in range(i + 1, 12):
+            hess_out[e, j, i] = hess_out[e, i, j]
+
+
+@njit(**_JIT)
+def _stvk_fast_hess(F, S, mu, lam, e, Dm_inv, v, hess_out, W):
+    """Upper triangle of the element Hessian of plain StVK by node blocks (see the fast-path
+    notes); W (3, 3) scratch receives F g_a as rows."""
+    b00 = F[0, 0] * F[0, 0] + F[0, 1] * F[0, 1] + F[0, 2] * F[0, 2]
+    b11 = F[1, 0] * F[1, 0] + F[1, 1] * F[1, 1] + F[1, 2] * F[1, 2]
+    b22 = F[2, 0] * F[2, 0] + F[2, 1] * F[2, 1] + F[2, 2] * F[2, 2]
+    b01 = F[0, 0] * F[1, 0] + F[0, 1] * F[1, 1] + F[0, 2] * F[1, 2]
+    b02 = F[0, 0] * F[2, 0] + F[0, 1] * F[2, 1] + F[0, 2] * F[2, 2]
+    b12 = F[1, 0] * F[2, 0] + F[1, 1] * F[2, 1] + F[1, 2] * F[2, 2]
+    for a in range(3):
+        for i in range(3):
+            W[a, i] = (F[i, 0] * Dm_inv[e, a, 0] + F[i, 1] * Dm_inv[e, a, 1]
+                       + F[i, 2] * Dm_inv[e, a, 2])
+    vmu = v * mu
+    vlam = v * lam
+    for a in range(3):
+        ga0 = Dm_inv[e, a, 0]
+        ga1 = Dm_inv[e, a, 1]
+        ga2 = Dm_inv[e, a, 2]
+        # S g_a
+        sa0 = S[0, 0] * ga0 + S[0, 1] * ga1 + S[0, 2] * ga2
+        sa1 = S[1, 0] * ga0 + S[1, 1] * ga1 + S[1, 2] * ga2
+        sa2 = S[2, 0] * ga0 + S[2, 1] * ga1 + S[2, 2] * ga2
+        fa0 = W[a, 0]
+        fa1 = W[a, 1]
+        fa2 = W[a, 2]
+        ra = 3 * a + 3
+        for b in range(a, 3):
+            gb0 = Dm_inv[e, b, 0]
+            gb1 = Dm_inv[e, b, 1]
+            gb2 = Dm_inv[e, b, 2]
+            m = vmu * (ga0 * gb0 + ga1 * gb1 + ga2 * gb2)
+            dg = v * (sa0 * gb0 + sa1 * gb1 + sa2 * gb2)
+            fb0 = W[b, 0]
+            fb1 = W[b, 1]
+            fb2 = W[b, 2]
+            cb = 3 * b + 3
+            hess_out[e, ra, cb] = m * b00 + vmu * fb0 * fa0 + vlam * fa0 * fb0 + dg
+            hess_out[e, ra, cb + 1] = m * b01 + vmu * fb0 * fa1 + vlam * fa0 * fb1
+            hess_out[e, ra, cb + 2] = m * b02 + vmu * fb0 * fa2 + vlam * fa0 * fb2
+            hess_out[e, ra + 1, cb] = m * b01 + vmu * fb1 * fa0 + vlam * fa1 * fb0
+            hess_out[e, ra + 1, cb + 1] = m * b11 + vmu * fb1 * fa1 + vlam * fa1 * fb1 + dg
+            hess_out[e, ra + 1, cb + 2] = m * b12 + vmu * fb1 * fa2 + vlam * fa1 * fb2
+            hess_out[e, ra + 2, cb] = m * b02 + vmu * fb2 * fa0 + vlam * fa2 * fb0
+            hess_out[e, ra + 2, cb + 1] = m * b12 + vmu * fb2 * fa1 + vlam * fa2 * fb1
+            hess_out[e, ra + 2, cb + 2] = m * b22 + vmu * fb2 * fa2 + vlam * fa2 * fb2 + dg
+    _node0_blocks(e, hess_out)
+
+
+@njit(**_JIT)
+def _corot_fast_hess(R, S, mu, lam, e, Dm_inv, v, hess_out, Gi, K3, Rho):
+    """Upper triangle of the element Hessian of linear corotational (exact tangent) by node
+    blocks, in the world frame: with ``rho_a = R g_a``, ``[g_a]x R^T = R^T [rho_a]x``, so the
+    rotation block is ``-[rho_a]x K3 [rho_b]x``, ``K3 = (lam Z - 2 mu) R G^-1 R^T``. Gi, K3 (3, 3)
+    scratch; Rho (3, 3) receives rho_a as rows (used by :func:`_corot_project`)."""
+    _corot_ginv(S, mu, lam, Gi)
+    # K3 = R Gi R^T (symmetric)
+    for i in range(3):
+        t0 = R[i, 0] * Gi[0, 0] + R[i, 1] * Gi[1, 0] + R[i, 2] * Gi[2, 0]
+        t1 = R[i, 0] * Gi[0, 1] + R[i, 1] * Gi[1, 1] + R[i, 2] * Gi[2, 1]
+        t2 = R[i, 0] * Gi[0, 2] + R[i, 1] * Gi[1, 2] + R[i, 2] * Gi[2, 2]
+        for j in range(i, 3):
+            k = t0 * R[j, 0] + t1 * R[j, 1] + t2 * R[j, 2]
+            K3[i, j] = k
+            K3[j, i] = k
+    for a in range(3):
+        g0 = Dm_inv[e, a, 0]
+        g1 = Dm_inv[e, a, 1]
+        g2 = Dm_inv[e, a, 2]
+        for i in range(3):
+            Rho[a, i] = R[i, 0] * g0 + R[i, 1] * g1 + R[i, 2] * g2
+    k00 = K3[0, 0]
+    k01 = K3[0, 1]
+    k02 = K3[0, 2]
+    k11 = K3[1, 1]
+    k12 = K3[1, 2]
+    k22 = K3[2, 2]
+    vm2 = 2.0 * v * mu
+    vlam = v * lam
+    for b in range(3):
+        p0 = Rho[b, 0]
+        p1 = Rho[b, 1]
+        p2 = Rho[b, 2]
+        # M = v K3 [rho_b]x (columns: K3 (rho_b x e_j))
+        m00 = v * (k01 * p2 - k02 * p1)
+        m10 = v * (k11 * p2 - k12 * p1)
+        m20 = v * (k12 * p2 - k22 * p1)
+        m01 = v * (k02 * p0 - k00 * p2)
+        m11 = v * (k12 * p0 - k01 * p2)
+        m21 = v * (k22 * p0 - k02 * p2)
+        m02 = v * (k00 * p1 - k01 * p0)
+        m12 = v * (k01 * p1 - k11 * p0)
+        m22 = v * (k02 * p1 - k12 * p0)
+        lb0 = vlam * p0
+        lb1 = vlam * p1
+        lb2 = vlam * p2
+        co = 3 * b + 3
+        for a in range(b + 1):
+            q0 = Rho[a, 0]
+            q1 = Rho[a, 1]
+            q2 = Rho[a, 2]
+            dg = vm2 * (Dm_inv[e, a, 0] * Dm_inv[e, b, 0] + Dm_inv[e, a, 1] * Dm_inv[e, b, 1]
+                        + Dm_inv[e, a, 2] * Dm_inv[e, b, 2])
+            ro = 3 * a + 3
+            # -[rho_a]x M: row 0 = q2 M[1] - q1 M[2], row 1 = q0 M[2] - q2 M[0],
+            # row 2 = q1 M[0] - q0 M[1]
+            hess_out[e, ro, co] = q0 * lb0 + q2 * m10 - q1 * m20 + dg
+            hess_out[e, ro, co + 1] = q0 * lb1 + q2 * m11 - q1 * m21
+            hess_out[e, ro, co + 2] = q0 * lb2 + q2 * m12 - q1 * m22
+            hess_out[e, ro + 1, co] = q1 * lb0 + q0 * m20 - q2 * m00
+            hess_out[e, ro + 1, co + 1] = q1 * lb1 + q0 * m21 - q2 * m01 + dg
+            hess_out[e, ro + 1, co + 2] = q1 * lb2 + q0 * m22 - q2 * m02
+            hess_out[e, ro + 2, co] = q2 * lb0 + q1 * m00 - q0 * m10
+            hess_out[e, ro + 2, co + 1] = q2 * lb1 + q1 * m01 - q0 * m11
+            hess_out[e, ro + 2, co + 2] = q2 * lb2 + q1 * m02 - q0 * m12 + dg
+    _node0_blocks(e, hess_out)
+
+
+@njit(**_JIT)
+def _rank1_upper(e, hess_out, c, gv):
+    """hess_out[e] upper triangle += c gv gv^T."""
+    for i in range(12):
+        gi = c * gv[i]
+        for j in range(i, 12):
+            hess_out[e, i, j] += gi * gv[j]
+
+
+@njit(**_JIT)
+def _stvk_modes(F, prm, U, s, V, C, g, H, E3, flip, twist, w):
+    """Eigensystem of a fast-path STVK dP/dF for its projection (the SVD route's: flips and
+    twists per pair, and the 3x3 Hessian H in the singular values, whose eigenpairs go to C's
+    diagonal and E3 when H is not PD). Returns (subtract, h_pd): ``subtract`` when no negative
+    eigenvalue exceeds the largest positive one in magnitude, so that subtracting the negative
+    modes from the unprojected Hessian leaves a round-off error small against the result;
+    otherwise the caller rebuilds it from the positive modes (the SVD route)."""
+    _svd3(F, U, s, V, C)
+    _iso(STVK, s, prm[MU], prm[LAM], prm[CLAMP], True, g, H, flip, twist, w)
+    lpos = 0.0
+    lneg = 0.0
+    for p in range(3):
+        lk = flip[p]
+        if lk < 0.0:
+            lneg = max(lneg, -lk)
+        else:
+            lpos = max(lpos, lk)
+        lk = twist[p]
+        if lk < 0.0:
+            lneg = max(lneg, -lk)
+        else:
+            lpos = max(lpos, lk)
+    h_pd = _pd3(H[0, 0], H[0, 1], H[0, 2], H[1, 1], H[1, 2], H[2, 2])
+    if h_pd:
+        lpos = max(lpos, max(H[0, 0], max(H[1, 1], H[2, 2])))  # <= its largest eigenvalue
+    else:
+        for i in range(3):
+            for j in range(3):
+                C[i, j] = H[i, j]
+        _eigh3(C, E3)
+        for k in range(3):
+            lk = C[k, k]
+            if lk < 0.0:
+                lneg = max(lneg, -lk)
+            else:
+                lpos = max(lpos, lk)
+    return lneg <= lpos, h_pd
+
+
+@njit(**_JIT)
+def _stvk_project(F, prm, e, Dm_inv, v, hess_out, U, s, V, C, g, H, E3, flip, twist, w,
+                  gv, Hv):
+    """PSD projection of a fast-path STVK element Hessian (upper triangle) in hess_out[e]: adds
+    ``-vol lambda_k g_k g_k^T`` for each negative eigenvalue lambda_k of dP/dF (g_k its mode
+    mapped to the 12 DOFs), which equals clamping it at zero in the eigensystem sum; only the
+    negative modes are assembled. Returns False (hess_out untouched) when the caller must
+    rebuild the Hessian by the SVD route instead (see :func:`_stvk_modes`)."""
+    subtract, h_pd = _stvk_modes(F, prm, U, s, V, C, g, H, E3, flip, twist, w)
+    if not subtract:
+        return False
+    # Hv[a, k] = v_k . g_a (nodes 1..3); a mode U M V^T maps to U M Hv[a] at node a
+    for a in range(3):
+        for k in range(3):
+            Hv[a, k] = (V[0, k] * Dm_inv[e, a, 0] + V[1, k] * Dm_inv[e, a, 1]
+                        + V[2, k] * Dm_inv[e, a, 2])
+    for p in range(3):
+        i = _PI[p]
+        j = _PJ[p]
+        for q in range(2):
+            lk = flip[p] if q == 0 else twist[p]
+            if not lk < 0.0:
+                continue
+            sg = _INV_SQRT2 if q == 0 else -_INV_SQRT2
+            for r in range(3):
+                acc = 0.0
+                for a in range(3):
+                    t = _INV_SQRT2 * U[r, i] * Hv[a, j] + sg * U[r, j] * Hv[a, i]
+                    gv[3 * (a + 1) + r] = t
+                    acc += t
+                gv[r] = -acc
+            _rank1_upper(e, hess_out, -v * lk, gv)
+    if not h_pd:
+        for k in range(3):
+            lk = C[k, k]
+            if not lk < 0.0:
+                continue
+            for r in range(3):
+                acc = 0.0
+                for a in range(3):
+                    t = (U[r, 0] * E3[0, k] * Hv[a, 0] + U[r, 1] * E3[1, k] * Hv[a, 1]
+                         + U[r, 2] * E3[2, k] * Hv[a, 2])
+                    gv[3 * (a + 1) + r] = t
+                    acc += t
+                gv[r] = -acc
+            _rank1_upper(e, hess_out, -v * lk, gv)
+    return True
+
+
+@njit(**_JIT)
+def _corot_modes(S, mu, lam, C, E3):
+    """Twist eigensystem of a fast-path COROTATIONAL dP/dF: eigenpairs of S into C's diagonal
+    and E3. Only twists can be negative (H in the singular values is ``2 mu I + lam 1 1^T``,
+    eigenvalues 2 mu and ``2 mu + 3 lam`` = 3 x bulk modulus > 0; flips 2 mu); returns
+    (subtract, c_w, tr S) with ``subtract`` as in :func:`_stvk_modes`."""
+    for i in range(3):
+        for j in range(3):
+            C[i, j] = S[i, j]
+    _eigh3(C, E3)
+    trS = S[0, 0] + S[1, 1] + S[2, 2]
+    cw = lam * (trS - 3.0) - 2.0 * mu
+    lneg = 0.0
+    for k in range(3):
+        gk = trS - C[k, k]
+        lneg = max(lneg, -2.0 * (mu * gk + cw) / gk)
+    return lneg <= 2.0 * mu + 3.0 * max(lam, 0.0), cw, trS
+
+
+@njit(**_JIT)
+def _corot_project(R, S, mu, lam, e, v, hess_out, Rho, C, E3, gv):
+    """PSD projection of a fast-path COROTATIONAL element Hessian (upper triangle) in
+    hess_out[e] (Rho from :func:`_corot_fast_hess`). In the basis of the eigenvectors v_k of S
+    (eigenvalues sigma_k) the twist part of dP/dF is ``1/2 A^T T A`` with
+    ``T = sum_k 2 (mu + c_w / g_k) v_k v_k^T``, ``g_k = tr S - sigma_k`` (= s_i + s_j),
+    ``c_w = lam Z - 2 mu``; clamping its negative eigenvalues adds
+    ``-(mu + c_w / g_k) (A^T v_k)(A^T v_k)^T`` (``A^T v_k`` at node a:
+    ``([g_a]x R^T)^T v_k = (R v_k) x rho_a``). Returns
+    False (hess_out untouched) when the caller must rebuild by the SVD route."""
+    subtract, cw, trS = _corot_modes(S, mu, lam, C, E3)
+    if not subtract:
+        return False
+    for k in range(3):
+        gk = trS - C[k, k]
+        mk = mu * gk + cw
+        if not mk < 0.0:
+            continue
+        # R v_k
+        v0 = R[0, 0] * E3[0, k] + R[0, 1] * E3[1, k] + R[0, 2] * E3[2, k]
+        v1 = R[1, 0] * E3[0, k] + R[1, 1] * E3[1, k] + R[1, 2] * E3[2, k]
+        v2 = R[2, 0] * E3[0, k] + R[2, 1] * E3[1, k] + R[2, 2] * E3[2, k]
+        s0 = 0.0
+        s1 = 0.0
+        s2 = 0.0
+        for a in range(3):
+            q0 = Rho[a, 0]
+            q1 = Rho[a, 1]
+            q2 = Rho[a, 2]
+            t0 = v1 * q2 - v2 * q1
+            t1 = v2 * q0 - v0 * q2
+            t2 = v0 * q1 - v1 * q0
+            gv[3 * a + 3] = t0
+            gv[3 * a + 4] = t1
+            gv[3 * a + 5] = t2
+            s0 += t0
+            s1 += t1
+            s2 += t2
+        gv[0] = -s0
+        gv[1] = -s1
+        gv[2] = -s2
+        _rank1_upper(e, hess_out, -v * mk / gk, gv)
+    return True
+
+
+@njit(**_JIT)
+def _rank1_upper9(M9, c, q):
+    for a in range(9):
+        qa = c * q[a]
+        for b in range(a, 9):
+            M9[a, b] += qa * q[b]
+
+
+@njit(**_JIT)
+def _mirror9(M9):
+    for a in range(9):
+        for b in range(a + 1, 9):
+            M9[b, a] = M9[a, b]
+
+
+@njit(**_JIT)
+def _stvk_project9(F, prm, M9, U, s, V, C, g, H, E3, flip, twist, w, q):
+    """:func:`_stvk_project` at the material level, on M9 (the fast dP/dF, upper triangle used,
+    mirrored on return); False when the caller must take the SVD route."""
+    subtract, h_pd = _stvk_modes(F, prm, U, s, V, C, g, H, E3, flip, twist, w)
+    if not subtract:
+        return False
+    for p in range(3):
+        i = _PI[p]
+        j = _PJ[p]
+        for k in range(2):
+            lk = flip[p] if k == 0 else twist[p]
+            if not lk < 0.0:
+                continue
+            sg = _INV_SQRT2 if k == 0 else -_INV_SQRT2
+            for r in range(3):
+                for c in range(3):
+                    q[3 * r + c] = _INV_SQRT2 * U[r, i] * V[c, j] + sg * U[r, j] * V[c, i]
+            _rank1_upper9(M9, -lk, q)
+    if not h_pd:
+        for k in range(3):
+            lk = C[k, k]
+            if not lk < 0.0:
+                continue
+            for r in range(3):
+                for c in range(3):
+                    q[3 * r + c] = (U[r, 0] * E3[0, k] * V[c, 0] + U[r, 1] * E3[1, k] * V[c, 1]
+                                    + U[r, 2] * E3[2, k] * V[c, 2])
+            _rank1_upper9(M9, -lk, q)
+    _mirror9(M9)
+    return True
+
+
+@njit(**_JIT)
+def _corot_project9(R, S, mu, lam, M9, C, E3, q):
+    """:func:`_corot_project` at the material level: M9 += ``-(mu + c_w / g_k) (A^T v_k)
+    (A^T v_k)^T`` for the negative twists, ``(A^T v)_(k,l) = v . (e_l x R[k, :])``; mirrored.
+    False when the caller must take the SVD route."""
+    subtract, cw, trS = _corot_modes(S, mu, lam, C, E3)
+    if not subtract:
+        return False
+    for k in range(3):
+        gk = trS - C[k, k]
+        mk = mu * gk + cw
+        if not mk < 0.0:
+            continue
+        v0 = E3[0, k]
+        v1 = E3[1, k]
+        v2 = E3[2, k]
+        for r in range(3):
+            r0 = R[r, 0]
+            r1 = R[r, 1]
+            r2 = R[r, 2]
+            q[3 * r] = r1 * v2 - r2 * v1
+            q[3 * r + 1] = r2 * v0 - r0 * v2
+            q[3 * r + 2] = r0 * v1 - r1 * v0
+        _rank1_upper9(M9, -mk / gk, q)
+    _mirror9(M9)
+    return True
+
+
+@njit(**_JIT)
+def _iso_point(mat, F, prm, want_h, proj, P, U, V, C, s, g, H, E3, flip, twist, w):
+    """The SVD route of the isotropic materials without the mode matrices (element Hessians
+    are assembled by :func:`_iso_blocks`): energy density (returned) and P computed exactly as
+    in :func:`_material`; when want_h, H (the 3x3 Hessian in the singular values) and the pair
+    eigenvalues flip, twist, with their negative eigenvalues clamped at 0 when proj (the same
+    projection as :func:`_material`'s; an H without negative eigenvalues is kept as it is)."""
+    _svd3(F, U, s, V, C)
+    psi = _iso(mat, s, prm[MU], prm[LAM], prm[CLAMP], want_h, g, H, flip, twist, w)
+    for i in range(3):
+        for j in range(3):
+            P[i, j] = U[i, 0] * g[0] * V[j, 0] + U[i, 1] * g[1] * V[j, 1] + U[i, 2] * g[2] * V[j, 2]
+    if want_h and proj != PROJECT_NONE:
+        for p in range(3):
+            if flip[p] < 0.0:
+                flip[p] = 0.0
+            if twist[p] < 0.0:
+                twist[p] = 0.0
+        if not _pd3(H[0, 0], H[0, 1], H[0, 2], H[1, 1], H[1, 2], H[2, 2]):
+            for i in range(3):
+                for j in range(3):
+                    C[i, j] = H[i, j]
+            _eigh3(C, E3)
+            if C[0, 0] < 0.0 or C[1, 1] < 0.0 or C[2, 2] < 0.0:
+                for i in range(3):
+                    for j in range(i, 3):
+                        acc = 0.0
+                        for k in range(3):
+                            if C[k, k] > 0.0:
+                                acc += C[k, k] * E3[i, k] * E3[j, k]
+                        H[i, j] = acc
+                        H[j, i] = acc
+    return psi
+
+
+@njit(**_JIT)
+def _iso_blocks(e, Dm_inv, v, hess_out, U, V, H, flip, twist, Hv, Ht, W):
+    """Upper triangle of an isotropic element Hessian from its eigensystem (H, flip, twist of
+    :func:`_iso_point`) by node blocks. A mode ``U M V^T`` maps node a's shape-function gradient
+    g_a to ``U M h_a``, ``h_a = V^T g_a``, so ``K_ab = vol U Ht U^T`` with ``Ht_ij = h_ai H_ij
+    h_bj`` (the three modes of H summed: ``sum_k l_k (E_k o h_a)(E_k o h_b)^T``, no eigensolve
+    needed) plus, per pair (i, j) with flip f and twist t, ``(f + t)/2 h_aj h_bj`` at (i, i),
+    ``(f + t)/2 h_ai h_bi`` at (j, j), ``(f - t)/2 h_aj h_bi`` at (i, j) and ``(f - t)/2 h_ai
+    h_bj`` at (j, i). Hv, Ht, W (3, 3) scratch."""
+    for a in range(3):
+        for k in range(3):
+            Hv[a, k] = (V[0, k] * Dm_inv[e, a, 0] + V[1, k] * Dm_inv[e, a, 1]
+                        + V[2, k] * Dm_inv[e, a, 2])
+    for a in range(3):
+        ro = 3 * a + 3
+        for b in range(a, 3):
+            for i in range(3):
+                ha = v * Hv[a, i]
+                for j in range(3):
+                    Ht[i, j] = ha * H[i, j] * Hv[b, j]
+            for p in range(3):
+                i = _PI[p]
+                j = _PJ[p]
+                cs = 0.5 * v * (flip[p] + twist[p])
+                cd = 0.5 * v * (flip[p] - twist[p])
+                Ht[i, i] += cs * Hv[a, j] * Hv[b, j]
+                Ht[j, j] += cs * Hv[a, i] * Hv[b, i]
+                Ht[i, j] += cd * Hv[a, j] * Hv[b, i]
+                Ht[j, i] += cd * Hv[a, i] * Hv[b, j]
+            for i in range(3):
+                for j in range(3):
+                    W[i, j] = U[i, 0] * Ht[0, j] + U[i, 1] * Ht[1, j] + U[i, 2] * Ht[2, j]
+            co = 3 * b + 3
+            for i in range(3):
+                for j in range(3):
+                    hess_out[e, ro + i, co + j] = (W[i, 0] * U[j, 0] + W[i, 1] * U[j, 1]
+                                                   + W[i, 2] * U[j, 2])
+    _node0_blocks(e, hess_out)
+
+
+@njit(**_JIT)
+def _fast_material(mat, F, prm, P, Wa, Wb):
+    """Fast-path energy density and P for STVK / COROTATIONAL: returns (ok, psi). Wa, Wb
+    (3, 3) receive the state the Hessian needs (STVK: S in Wb; COROTATIONAL: R in Wa, S in Wb).
+    Depends on F and prm only (never on the mode or the projection flag)."""
+    if mat == STVK:
+        return _stvk_fast(F, prm[MU], prm[LAM], prm[CLAMP], P, Wb)
+    if mat == COROTATIONAL:
+        return _corot_fast(F, prm[MU], prm[LAM], P, Wa, Wb)
+    return False, 0.0
 
 
 # ----------------------------------------------------------------------------------------------
 # Batch kernels
 # ----------------------------------------------------------------------------------------------
 @njit(**_JIT)
-def _material_points_range(lo, hi, F, mat, params, fibre, act, want_h, project, psi, P, dPdF):
+def _material_points_range(lo, hi, F, mat, params, fibre, act, want_h, project, psi, P, dPdF,
+                           fast):
+    """fast=False forces the SVD route everywhere (reference for the tests)."""
     Pe = np.empty((3, 3))
+    Pt = np.empty((3, 3))
     lams = np.empty(12)
     Qs = np.empty((12, 3, 3))
     U = np.empty((3, 3))
@@ -726,18 +1886,52 @@ def _material_points_range(lo, hi, F, mat, params, fibre, act, want_h, project, 
     M9 = np.empty((9, 9))
     V9 = np.empty((9, 9))
     Fe = np.empty((3, 3))
+    Wa = np.empty((3, 3))
+    Wb = np.empty((3, 3))
+    Gi = np.empty((3, 3))
+    A = np.empty((3, 9))
+    q9 = np.empty(9)
     for e in range(lo, hi):
         for i in range(3):
             for j in range(3):
                 Fe[i, j] = F[e, i, j]
-        val, nt = _material(mat, Fe, params[e], fibre[e], act[e], want_h, project[e],
-                            Pe, lams, Qs, U, V, C, s, g, H, E3, flip, twist, w, M9, V9)
+        prm = params[e]
+        ok = False
+        val = 0.0
+        if fast:
+            ok, val = _fast_material(mat, Fe, prm, Pe, Wa, Wb)
+        nt = 0
+        if ok:
+            if want_h:
+                mu = prm[MU]
+                lam = prm[LAM]
+                if mat == STVK:
+                    _stvk_dpdf(Fe, Wb, mu, lam, M9)
+                else:
+                    _corot_dpdf(Wa, Wb, mu, lam, M9, Gi, A)
+                nt = -1
+                if project[e] != PROJECT_NONE and not _fast_psd(mat, Wb, mu, lam):
+                    if mat == STVK:
+                        done = _stvk_project9(Fe, prm, M9, U, s, V, C, g, H, E3, flip, twist, w,
+                                              q9)
+                    else:
+                        done = _corot_project9(Wa, Wb, mu, lam, M9, C, E3, q9)
+                    if not done:
+                        # projection removes most of dP/dF: rebuild it from the positive
+                        # modes (SVD route; its P, equal up to round-off, goes to scratch)
+                        _, nt, _ = _material(mat, Fe, prm, fibre[e], act[e], True,
+                                             project[e], Pt, lams, Qs, U, V, C, s, g, H, E3,
+                                             flip, twist, w, M9, V9)
+        else:
+            val, nt, _ = _material(mat, Fe, prm, fibre[e], act[e], want_h, project[e],
+                                   Pe, lams, Qs, U, V, C, s, g, H, E3, flip, twist, w, M9, V9)
         psi[e] = val
         for i in range(3):
             for j in range(3):
                 P[e, i, j] = Pe[i, j]
         if want_h:
-            _terms_to_9x9(lams, Qs, nt, M9)
+            if nt >= 0:
+                _terms_to_9x9(lams, Qs, nt, M9)
             for a in range(9):
                 for b in range(9):
                     dPdF[e, a, b] = M9[a, b]
@@ -745,8 +1939,9 @@ def _material_points_range(lo, hi, F, mat, params, fibre, act, want_h, project, 
 
 @njit(**_JIT)
 def _elements_range(lo, hi, mode, x, tets, Dm_inv, vol, mat, params, fibre, act, project,
-                    psi_out, grad_out, hess_out):
-    """Elements lo..hi-1. mode 0: energy, 1: + gradient, 2: + Hessian."""
+                    psi_out, grad_out, hess_out, fast):
+    """Elements lo..hi-1. mode 0: energy, 1: + gradient, 2: + Hessian. fast=False forces the
+    SVD route everywhere (reference for the tests)."""
     want_h = mode == 2
     Pe = np.empty((3, 3))
     lams = np.empty(12)
@@ -766,6 +1961,11 @@ def _elements_range(lo, hi, mode, x, tets, Dm_inv, vol, mat, params, fibre, act,
     Fe = np.empty((3, 3))
     Ds = np.empty((3, 3))
     gv = np.empty(12)
+    Wa = np.empty((3, 3))
+    Wb = np.empty((3, 3))
+    Gi = np.empty((3, 3))
+    K3 = np.empty((3, 3))
+    Rho = np.empty((3, 3))
     for e in range(lo, hi):
         i0 = tets[e, 0]
         for a in range(3):
@@ -776,8 +1976,22 @@ def _elements_range(lo, hi, mode, x, tets, Dm_inv, vol, mat, params, fibre, act,
             for j in range(3):
                 Fe[i, j] = (Ds[i, 0] * Dm_inv[e, 0, j] + Ds[i, 1] * Dm_inv[e, 1, j]
                             + Ds[i, 2] * Dm_inv[e, 2, j])
-        val, nt = _material(mat, Fe, params[e], fibre[e], act[e], want_h, project[e],
-                            Pe, lams, Qs, U, V, C, s, g, H, E3, flip, twist, w, M9, V9)
+        prm = params[e]
+        ok = False
+        val = 0.0
+        nt = 0
+        structured = False
+        if fast:
+            ok, val = _fast_material(mat, Fe, prm, Pe, Wa, Wb)
+        if not ok:
+            if mat == MUSCLE:
+                val, nt, structured = _material(mat, Fe, prm, fibre[e], act[e], want_h,
+                                                project[e], Pe, lams, Qs, U, V, C, s, g, H, E3,
+                                                flip, twist, w, M9, V9)
+            else:
+                val = _iso_point(mat, Fe, prm, want_h, project[e], Pe, U, V, C, s, g, H, E3,
+                                 flip, twist, w)
+                nt = -1
         v = vol[e]
         psi_out[e] = v * val
         if mode == 0:
@@ -793,10 +2007,50 @@ def _elements_range(lo, hi, mode, x, tets, Dm_inv, vol, mat, params, fibre, act,
             grad_out[e, r] = -acc
         if not want_h:
             continue
-        for i in range(12):
-            for j in range(i, 12):
-                hess_out[e, i, j] = 0.0
-        for k in range(nt):
+        if ok:
+            mu = prm[MU]
+            lam = prm[LAM]
+            if mat == STVK:
+                _stvk_fast_hess(Fe, Wb, mu, lam, e, Dm_inv, v, hess_out, Gi)
+            else:
+                _corot_fast_hess(Wa, Wb, mu, lam, e, Dm_inv, v, hess_out, Gi, K3, Rho)
+            done = True
+            if project[e] != PROJECT_NONE and not _fast_psd(mat, Wb, mu, lam):
+                if mat == STVK:
+                    done = _stvk_project(Fe, prm, e, Dm_inv, v, hess_out, U, s, V, C, g, H, E3,
+                                         flip, twist, w, gv, Gi)
+                else:
+                    done = _corot_project(Wa, Wb, mu, lam, e, v, hess_out, Rho, C, E3, gv)
+            if done:
+                _mirror12(e, hess_out)
+                continue
+            # projection removes most of dP/dF: rebuild the Hessian from the positive modes
+            # (SVD route; its P, equal up to round-off, overwrites Pe, already used)
+            _iso_point(mat, Fe, prm, True, project[e], Pe, U, V, C, s, g, H, E3, flip, twist, w)
+            nt = -1
+        if nt < 0:
+            _iso_blocks(e, Dm_inv, v, hess_out, U, V, H, flip, twist, Gi, K3, Rho)
+            _mirror12(e, hess_out)
+            continue
+        k0 = 0
+        if structured:
+            # muscle: its isotropic part by blocks (H from its possibly clamped eigenvalues),
+            # the fibre terms 9..nt-1 as rank-1 updates below
+            for i in range(3):
+                for j in range(i, 3):
+                    H[i, j] = (lams[0] * E3[i, 0] * E3[j, 0] + lams[1] * E3[i, 1] * E3[j, 1]
+                               + lams[2] * E3[i, 2] * E3[j, 2])
+                    H[j, i] = H[i, j]
+            for p in range(3):
+                flip[p] = lams[3 + 2 * p]
+                twist[p] = lams[4 + 2 * p]
+            _iso_blocks(e, Dm_inv, v, hess_out, U, V, H, flip, twist, Gi, K3, Rho)
+            k0 = 9
+        else:
+            for i in range(12):
+                for j in range(i, 12):
+                    hess_out[e, i, j] = 0.0
+        for k in range(k0, nt):
             lk = v * lams[k]
             if lk == 0.0:
                 continue
@@ -819,20 +2073,20 @@ def _elements_range(lo, hi, mode, x, tets, Dm_inv, vol, mat, params, fibre, act,
 
 @njit(cache=True, error_model="numpy", parallel=True)
 def _elements_parallel(nchunks, mode, x, tets, Dm_inv, vol, mat, params, fibre, act, project,
-                       psi_out, grad_out, hess_out):
+                       psi_out, grad_out, hess_out, fast):
     m = tets.shape[0]
     for c in prange(nchunks):
         lo = (c * m) // nchunks
         hi = ((c + 1) * m) // nchunks
         _elements_range(lo, hi, mode, x, tets, Dm_inv, vol, mat, params, fibre, act, project,
-                        psi_out, grad_out, hess_out)
+                        psi_out, grad_out, hess_out, fast)
 
 
 @njit(**_JIT)
 def _elements_serial(mode, x, tets, Dm_inv, vol, mat, params, fibre, act, project,
-                     psi_out, grad_out, hess_out):
+                     psi_out, grad_out, hess_out, fast):
     _elements_range(0, tets.shape[0], mode, x, tets, Dm_inv, vol, mat, params, fibre, act,
-                    project, psi_out, grad_out, hess_out)
+                    project, psi_out, grad_out, hess_out, fast)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -927,6 +2181,13 @@ def element_terms(x, tets, Dm_inv, vol, mat_id, params, fibre=None, activation=N
         ``d(vol Psi)/dx_e`` (node-major), the negative of the elastic nodal forces.
     hess : (m, 12, 12) float64, N/m, or None when want_hessian is False.
     """
+    return _element_terms_impl(x, tets, Dm_inv, vol, mat_id, params, fibre, activation,
+                               want_hessian, project, parallel, out, True)
+
+
+def _element_terms_impl(x, tets, Dm_inv, vol, mat_id, params, fibre, activation, want_hessian,
+                        project, parallel, out, fast):
+    """:func:`element_terms`; ``fast=False`` forces the SVD route (test reference)."""
     x = np.ascontiguousarray(x, dtype=np.float64)
     tets = np.ascontiguousarray(tets, dtype=np.int64)
     m = tets.shape[0]
@@ -949,10 +2210,10 @@ def element_terms(x, tets, Dm_inv, vol, mat_id, params, fibre=None, activation=N
     mode = 2 if want_hessian else 1
     if parallel and m > 1:
         _elements_parallel(_nchunks(m), mode, x, tets, Dm_inv, vol, mat_id, params, fibre,
-                           activation, project, psi, grad, hess_arg)
+                           activation, project, psi, grad, hess_arg, fast)
     else:
         _elements_serial(mode, x, tets, Dm_inv, vol, mat_id, params, fibre, activation,
-                         project, psi, grad, hess_arg)
+                         project, psi, grad, hess_arg, fast)
     return psi, grad, (hess if want_hessian else None)
 
 
@@ -961,10 +2222,18 @@ def element_energy(x, tets, Dm_inv, vol, mat_id, params, fibre=None, activation=
     """Energy-only path (for the line search): element energies ``vol * Psi`` (m,) float64 in J.
 
     Arguments as in :func:`element_terms`; ``out`` an optional (m,) float64 array. Skips the
-    gradient scatter and the Hessian but shares the SVD with :func:`element_terms`, so its values
-    are bitwise identical to ``element_terms(...)[0]`` and a line search may mix the two; the SVD
-    dominates, so it is only ~2x faster than the Hessian path and about as fast as the gradient
-    path."""
+    gradient scatter and the Hessian but takes the same route per element as
+    :func:`element_terms` (the fast paths of STVK and COROTATIONAL or the SVD), so its values
+    are bitwise identical to ``element_terms(...)[0]`` and a line search may mix the two. Cost
+    per element, serial: about 0.1 us (STVK), 0.2 us (COROTATIONAL), 0.6 us (the others, SVD
+    dominated); benchmarks/bench_kernels.py."""
+    return _element_energy_impl(x, tets, Dm_inv, vol, mat_id, params, fibre, activation,
+                                parallel, out, True)
+
+
+def _element_energy_impl(x, tets, Dm_inv, vol, mat_id, params, fibre, activation, parallel, out,
+                         fast):
+    """:func:`element_energy`; ``fast=False`` forces the SVD route (test reference)."""
     x = np.ascontiguousarray(x, dtype=np.float64)
     tets = np.ascontiguousarray(tets, dtype=np.int64)
     m = tets.shape[0]
@@ -978,10 +2247,10 @@ def element_energy(x, tets, Dm_inv, vol, mat_id, params, fibre=None, activation=
     h0 = np.empty((0, 12, 12))
     if parallel and m > 1:
         _elements_parallel(_nchunks(m), 0, x, tets, Dm_inv, vol, mat_id, params, fibre,
-                           activation, project, psi, g0, h0)
+                           activation, project, psi, g0, h0, fast)
     else:
         _elements_serial(0, x, tets, Dm_inv, vol, mat_id, params, fibre, activation, project,
-                         psi, g0, h0)
+                         psi, g0, h0, fast)
     return psi
 
 
@@ -1006,6 +2275,11 @@ def material_point(F, mat_id, params, fibre=None, activation=None, want_hessian=
     dPdF : (k, 9, 9) float64, Pa, or None; row-major vec, ``dPdF[e, 3i+j, 3k+l] =
         dP_ij/dF_kl``.
     """
+    return _material_point_impl(F, mat_id, params, fibre, activation, want_hessian, project, True)
+
+
+def _material_point_impl(F, mat_id, params, fibre, activation, want_hessian, project, fast):
+    """:func:`material_point`; ``fast=False`` forces the SVD route (test reference)."""
     F = np.ascontiguousarray(F, dtype=np.float64)
     if F.ndim != 3 or F.shape[1:] != (3, 3):
         raise ValueError(f"F: expected shape (k, 3, 3), got {F.shape}")
@@ -1017,5 +2291,5 @@ def material_point(F, mat_id, params, fibre=None, activation=None, want_hessian=
     P = np.empty((k, 3, 3))
     dPdF = np.empty((k, 9, 9)) if want_hessian else np.empty((0, 9, 9))
     _material_points_range(0, k, F, mat_id, params, fibre, activation, bool(want_hessian),
-                           project, psi, P, dPdF)
+                           project, psi, P, dPdF, bool(fast))
     return psi, P, (dPdF if want_hessian else None)
