@@ -122,17 +122,25 @@ def tetra_preview(path: str | Path, X: np.ndarray, T: np.ndarray, fibre: np.ndar
 
 def place_preview(path: str | Path, render_V0: np.ndarray, render_V1: np.ndarray, render_F: np.ndarray,
                   depth0: np.ndarray, depth1: np.ndarray, scene: list, *, title: str = "",
-                  size=(1600, 900), view=(0.55, 1.0, 0.0)) -> None:
+                  size=(1600, 900), view=(1.0, 0.35, 0.0)) -> None:
     """PNG at ``path``: the render mesh before (``render_V0`` (k,3) m) and after placement
     (``render_V1``), faces ``render_F`` (f,3), coloured by penetration depth into the colliders
-    (``depth0``/``depth1`` (k,) m, >= 0; white = clear, red = 2 mm or more), with the scene's
-    other surfaces (``scene``: list of (name, V (n,3) m, F (f,3), colour)) translucent around it.
-    The camera looks along ``view`` (default anterior-lateral in the sample arm's frame)."""
+    (``depth0``/``depth1`` (k,) m, >= 0; muscle pink = clear, yellow to purple = 0 to 2 mm or
+    more), with the scene's other surfaces (``scene``: list of (name, V (n,3) m, F (f,3),
+    colour)) translucent around it. The camera looks horizontally from the side where the
+    initial penetration is (else along ``view``, default lateral and slightly anterior in the
+    sample arm's frame) and frames the muscle, not the whole scene."""
     pv = _pyvista()
     both = np.vstack([render_V0, render_V1])
     c = 0.5 * (both.min(axis=0) + both.max(axis=0))
     ext = float(np.max(np.ptp(both, axis=0)))
     eye = np.asarray(view, dtype=float)
+    pen = depth0 > 0
+    if pen.any():  # look at the problem: from the side where the render mesh penetrates
+        v = render_V0[pen].mean(axis=0) - render_V0.mean(axis=0)
+        v[2] = 0.0
+        if np.linalg.norm(v) > 1e-9:
+            eye = v / np.linalg.norm(v)
     eye /= np.linalg.norm(eye)
     p = pv.Plotter(off_screen=True, window_size=list(size), shape=(1, 2), border=False)
     cmax = 2e-3
@@ -141,18 +149,20 @@ def place_preview(path: str | Path, render_V0: np.ndarray, render_V1: np.ndarray
         p.set_background(BACKGROUND)
         surf = _polydata(pv, V, render_F)
         surf.point_data["penetration_mm"] = 1e3 * np.minimum(d, cmax)
-        p.add_mesh(surf, scalars="penetration_mm", cmap=["#f4ede6", "#e7a08c", "#c0392b", "#7b0d0d"],
+        p.add_mesh(surf, scalars="penetration_mm", cmap=["#c98f80", "#ffd34d", "#ff7f0e", "#c0392b", "#5b0a8a"],
                    clim=[0, 1e3 * cmax], smooth_shading=True,
-                   scalar_bar_args={"title": "penetration (mm)", "color": "black", "fmt": "%.1f"} if col else None,
+                   scalar_bar_args={"title": "penetration (mm)", "color": "black", "fmt": "%.1f",
+                                    "position_x": 0.05, "position_y": 0.04, "width": 0.4} if col else None,
                    show_scalar_bar=bool(col))
         for name, SV, SF, colour in scene:
             p.add_mesh(_polydata(pv, SV, SF), color=colour, opacity=0.35, smooth_shading=True)
-        p.add_text(f"{title} {label}: max penetration {1e3 * float(np.max(d)) if len(d) else 0:.2f} mm",
+        p.add_text(f"{title} {label}: max penetration {1e3 * float(np.max(d)) if len(d) else 0:.2f} mm, "
+                   f"{int(np.count_nonzero(d > 0))} vertices inside",
                    font_size=10, color="black")
         p.camera.focal_point = c
         p.camera.position = c + eye * 4.0 * ext
         p.camera.up = (0.0, 0.0, 1.0)
-        p.reset_camera()
-        p.camera.zoom(1.6)
+        p.enable_parallel_projection()
+        p.camera.parallel_scale = 0.55 * ext * max(1.0, size[1] / (size[0] / 2)) / max(1.0, size[1] / (size[0] / 2))
     p.screenshot(str(path), return_img=False)
     p.close()

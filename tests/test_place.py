@@ -82,3 +82,29 @@ def test_cage_name_must_match_the_constraints(cli, cages, tmp_path):
     r = cli("place", other, "--constraints", SAMPLE / "place_biceps.json", "-o", tmp_path / "p.vtu",
             "--name", "biceps", "--steps", "2")
     assert r.code == 0, r.err
+
+
+def test_place_against_humerus_and_brachialis(cli, cages, tmp_path):
+    """Issue #5 on the sample arm: the biceps starts 3.5 mm inside the brachialis; placed, it ends
+    with penetration into both colliders below 0.5 mm, volume change under 2%, no inverted tets,
+    and its manipulated nodes exactly on the manipulator."""
+    rep_p = tmp_path / "r.json"
+    r = cli("place", cages / "biceps.vtu", "--constraints", SAMPLE / "place_biceps.json",
+            "--bone", SAMPLE / "humerus.obj", "--muscle", cages / "brachialis.vtu", "-o", tmp_path / "p.vtu",
+            "--report", rep_p, "--sdf-cache", tmp_path / "sdf")
+    assert r.code == 0, r.err
+    rep = json.loads(rep_p.read_text())
+    assert rep["max_penetration_before_m"]["brachialis"] > 2e-3        # the sample's 3.5 mm, as embedded
+    assert rep["max_penetration_m"]["brachialis"] < 0.5e-3
+    assert rep["max_penetration_m"]["humerus"] < 0.5e-3
+    assert abs(rep["volume_change"]) < 0.02 and rep["inverted_tets"] == 0
+    assert rep["hard_node_error_m"] == 0.0
+    assert {"sdf", "bvh", "contact"} <= set(rep["components"])
+    assert rep["scene"]["sdf"][0]["cache_hit"] is False
+    # a second run reuses the cached SDF
+    r = cli("place", cages / "biceps.vtu", "--constraints", SAMPLE / "place_biceps.json",
+            "--bone", SAMPLE / "humerus.obj", "-o", tmp_path / "p2.vtu", "--report", tmp_path / "r2.json",
+            "--sdf-cache", tmp_path / "sdf", "--steps", "2")
+    assert r.code == 0, r.err
+    rep2 = json.loads((tmp_path / "r2.json").read_text())
+    assert rep2["scene"]["sdf"][0]["cache_hit"] is True and "bvh" not in rep2["components"]

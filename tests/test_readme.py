@@ -1,4 +1,8 @@
-"""The README is the user's contract: every command in its ```sh blocks runs as written."""
+"""The README is the user's contract: every command in its ```sh blocks runs as written.
+
+Each block runs in order in one scratch folder that sees the repository's sample data, so a
+block can build on its own earlier lines (tetra, then place on the cage it made).
+"""
 
 from __future__ import annotations
 
@@ -13,22 +17,23 @@ import pytest
 
 from conftest import ROOT
 
-BLOCKS = re.findall(r"```sh\n(.*?)```", (ROOT / "README.md").read_text(), flags=re.S)
-COMMANDS = [line.strip() for block in BLOCKS for line in block.splitlines()
-            if line.strip() and not line.strip().startswith("#")]
+BLOCKS = [[line.strip() for line in b.splitlines() if line.strip() and not line.strip().startswith("#")]
+          for b in re.findall(r"```sh\n(.*?)```", (ROOT / "README.md").read_text(), flags=re.S)]
 
 
 def test_readme_has_runnable_examples():
-    assert len(COMMANDS) >= 3
+    assert sum(len(b) for b in BLOCKS) >= 5
 
 
-@pytest.mark.parametrize("line", COMMANDS)
-def test_readme_command_runs(line, tmp_path):
-    argv = shlex.split(line)
-    assert argv[0] == "muscle", "README sh blocks hold muscle commands only"
-    # run from a scratch folder that sees the repository's sample data, so outputs land there
+@pytest.mark.parametrize("block", BLOCKS, ids=[b[0].split()[1] if b else "empty" for b in BLOCKS])
+def test_readme_block_runs(block, tmp_path):
     (tmp_path / "sample_data").symlink_to(ROOT / "sample_data")
     (tmp_path / "pipelines").symlink_to(ROOT / "pipelines")
-    env = dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}")
-    p = subprocess.run([sys.executable, "-m", "muscle_cli", *argv[1:]], cwd=tmp_path, capture_output=True, text=True, env=env)
-    assert p.returncode == 0, f"{line}\n{p.stdout}\n{p.stderr}"
+    env = dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}",
+               XDG_CACHE_HOME=str(tmp_path / "cache"))
+    for line in block:
+        argv = shlex.split(line)
+        assert argv[0] == "muscle", "README sh blocks hold muscle commands only"
+        p = subprocess.run([sys.executable, "-m", "muscle_cli", *argv[1:]], cwd=tmp_path, capture_output=True,
+                           text=True, env=env)
+        assert p.returncode == 0, f"{line}\n{p.stdout}\n{p.stderr}"

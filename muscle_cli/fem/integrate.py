@@ -399,8 +399,12 @@ class Solver:
             raise _StepFailed("non-finite energy after the prescribed motion")
         resid = float("nan")
         while not converged and iters < o.newton:
-            for term in self.terms:
-                term.begin_iteration(x, t1)
+            if self.terms:
+                for term in self.terms:
+                    term.begin_iteration(x, t1)
+                # terms hold things fixed per iteration (normals, closest points): the line
+                # search must compare against the energy with the refreshed ones
+                E = self._energy(x, ctx)
             self._elements(x, t1, True, self.project)
             g, nb, tb = self._gradient_and_blocks(x, ctx)
             gf = g.ravel()[self.free]
