@@ -122,14 +122,17 @@ def tet_volume(x, tets) -> float:
 @click.option("--duration", type=float, default=None, help="Simulated time, s (default: last key + --settle).")
 @click.option("--steps", type=int, default=None, help="Number of steps (instead of --duration).")
 @click.option("--settle", type=float, default=0.25, show_default=True, help="Time after the last key, s.")
-@click.option("--newton", type=int, default=4, show_default=True, help="Max Newton iterations per step (1: VEGA-linearised).")
+@click.option("--newton", type=int, default=10, show_default=True, help="Max Newton iterations per step (1: VEGA-linearised).")
+@click.option("--tol", type=float, default=1e-4, show_default=True,
+              help="Newton stops when max|dx| < tol * (bounding-box diagonal) * dt / 1 s.")
 @click.option("--damping-stiffness", type=float, default=0.01, show_default=True, help="Rayleigh beta, s.")
 @click.option("--damping-mass", type=float, default=0.0, show_default=True, help="Rayleigh alpha, 1/s.")
 @click.option("--mass", type=click.Choice(["lumped", "consistent"]), default="lumped", show_default=True)
 @click.option("--quasistatic", is_flag=True, help="Drop inertia and damping (a sequence of equilibria).")
 @click.option("--collision-offset", type=float, default=0.001, show_default=True, help="Offset hull delta, m.")
 @click.option("--contact-stiffness", type=float, default=2000.0, show_default=True, help="Penalty stiffness, N/m per render vertex.")
-@click.option("--contact-damping", type=float, default=0.01, show_default=True, help="Contact damping, s (times the stiffness).")
+@click.option("--contact-damping", type=float, default=0.0, show_default=True,
+              help="Contact damping, s (times the stiffness; 0.002 cost 1 unconverged step of 75 on the sample arm).")
 @click.option("--voxel", type=float, default=None, help="SDF voxel size, m (default: from the bone size).")
 @click.option("--sdf-cache", type=click.Path(file_okay=False), default=None,
               help="Folder of cached bone SDFs (default: $XDG_CACHE_HOME/muscle_cli/sdf).")
@@ -142,7 +145,7 @@ def tet_volume(x, tets) -> float:
 @preview_opt
 @common
 def command(cage_path, constraints_path, output, render_out, bones, muscles, material, youngs, poisson, density, dt,
-            duration, steps, settle, newton, damping_stiffness, damping_mass, mass, quasistatic, collision_offset,
+            duration, steps, settle, newton, tol, damping_stiffness, damping_mass, mass, quasistatic, collision_offset,
             contact_stiffness, contact_damping, voxel, sdf_cache, muscle_name, fail_on_nonconvergence, units, overwrite,
             report_path, preview_path):
     """Place a muscle cage: manipulators drive its hard nodes, it deforms elastically and is
@@ -173,6 +176,8 @@ def command(cage_path, constraints_path, output, render_out, bones, muscles, mat
         raise InputError("--collision-offset, --contact-damping, --damping-stiffness and --damping-mass must be >= 0")
     if newton < 1:
         raise InputError(f"--newton {newton}: expected at least 1")
+    if not (tol > 0):
+        raise InputError(f"--tol {tol}: expected a positive number")
     if steps is not None and duration is not None:
         raise InputError("--steps and --duration: give one of them")
 
@@ -249,8 +254,8 @@ def command(cage_path, constraints_path, output, render_out, bones, muscles, mat
         terms.append(contact)
         rep.component("contact")
     params = element_params(cage.n_tets, material, youngs, poisson)
-    opts = SolverOptions(dt=dt, newton=newton, damping_stiffness=damping_stiffness, damping_mass=damping_mass,
-                         mass=mass, quasistatic=quasistatic)
+    opts = SolverOptions(dt=dt, newton=newton, tol=tol, damping_stiffness=damping_stiffness,
+                         damping_mass=damping_mass, mass=mass, quasistatic=quasistatic)
     solver = Solver(X, cage.tets, [ElementGroup(0, cage.n_tets, material_id(material), params)], density, opts,
                     hard_nodes=bc.hard_nodes, hard_targets=bc.hard_targets, terms=terms, x0=cage.points)
     last_key = max((k.time for g in bc.hard_groups + bc.soft_groups for k in g.keys), default=0.0)

@@ -5,8 +5,9 @@ Each render vertex ``p = sum_j w_j x_j`` (its tet's four nodes, barycentric weig
 signed distance ``phi(p)`` to a collider (negative inside) feels, when ``phi < delta``, the
 spring energy ``k/2 (delta - phi)^2``. Its gradient is spread to the cage nodes by ``w``; the
 Hessian is the Gauss-Newton ``k (w w^T) (x) (n n^T)`` with ``n = grad phi``, always PSD.
-Damping: ``k c/(2h) ((p - p_n) . n)^2`` on the active vertices (``c`` in s, like Rayleigh's beta),
-so the spring's dampened force is applied implicitly. The paper applies the spring to the closest
+Damping: ``k c/(2h) ((p - p_n) . n_n)^2`` on the active vertices (``c`` in s, like Rayleigh's
+beta; ``n_n`` the normal at the step's start), so the spring's dampened force is applied
+implicitly. The paper applies the spring to the closest
 cage node; spreading it by the barycentric weights is the consistent generalisation.
 
 A collider is anything with ``phi_grad(P) -> (phi (k,), grad (k,3))``: a grid SDF for static
@@ -68,21 +69,18 @@ class ContactTerm:
                 lo, hi = box
                 r = self.delta + self.margin
                 pre = np.flatnonzero(np.all((p >= lo - r) & (p <= hi + r), axis=1))
-            phi, _ = col.phi_grad(p[pre]) if len(pre) else (np.zeros(0), np.zeros((0, 3)))
-            self.cand[ci] = pre[phi < self.delta + self.margin]
+            phi, g = col.phi_grad(p[pre]) if len(pre) else (np.zeros(0), np.zeros((0, 3)))
+            keep = phi < self.delta + self.margin
+            self.cand[ci] = pre[keep]
+            self.n_fixed[ci] = g[keep]
 
     def begin_iteration(self, x: np.ndarray, t: float) -> None:
-        """Contact normals of the candidates at the iteration's positions (held fixed in the
-        damping term within the iteration)."""
+        """Nothing changes within a step: the candidates and the damping normals are fixed at
+        its start, so the contact energy is one fixed function per step and Newton converges on
+        it (per-iteration normals made the energy move under the line search and stalled
+        convergence on the sample arm: 35 of 75 steps unconverged against 0)."""
         if self.p_start is None:
             self.begin_step(x, self.h)
-        for ci, col in enumerate(self.colliders):
-            idx = self.cand[ci]
-            if len(idx):
-                _, g = col.phi_grad(self.points(x, idx))
-                self.n_fixed[ci] = g
-            else:
-                self.n_fixed[ci] = np.zeros((0, 3))
 
     def _per_collider(self, x):
         for ci, col in enumerate(self.colliders):

@@ -112,6 +112,9 @@ class SolverOptions:
     project: bool | None = None   # PSD projection; None: off for newton=1 (VEGA), on otherwise
     line_search: bool | None = None  # None: off for newton=1, on otherwise
     max_halvings: int = 3         # substep levels on failure (up to 2^3 substeps)
+    retry_factor: float = 100.0   # an unconverged step is retried with halves only when its last
+                                  # Newton step is above retry_factor * the tolerance (clearly
+                                  # not converging); below that it is kept and reported
     linear_solver: str = "auto"
     parallel: bool = True
 
@@ -450,7 +453,8 @@ class Solver:
                 raise SolverError(f"step to t={t1:.6g} s failed after {level} halvings of dt: {e}") from None
             return self._halves(x_n, v_n, t_n, t1, level)
         info["substeps"] = 1
-        if not info["converged"] and self.opts.newton > 1 and level < self.opts.max_halvings:
+        if (not info["converged"] and self.opts.newton > 1 and level < self.opts.max_halvings
+                and info["step_norm"] > self.opts.retry_factor * self.opts.tol * (1.0 if self.opts.quasistatic else t1 - t_n)):
             try:
                 return self._halves(x_n, v_n, t_n, t1, level)
             except SolverError:

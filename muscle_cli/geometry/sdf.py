@@ -60,14 +60,14 @@ def default_voxel(V) -> float:
     """Default voxel edge (m) for the grid SDF of the mesh with vertices ``V`` (n,3) float m:
     ``min(1 mm, bbox diagonal / 256)``, enlarged when the grid would exceed 2^25 nodes.
 
-    Why: the trilinear interpolant of a distance field whose level sets have curvature radius R
-    is off by at most about 3 h^2 / (8 R) (h the voxel; |d2 phi / dx2| <= 1/R per axis); at h = 1 mm
-    and R = 5 mm (tight bone curvature) that is 0.08 mm, an order below the 1-2 mm collision
-    offsets the contact uses, and 1 mm is under half the sample humerus's mean edge (2.3 mm), so
-    facets are resolved. The diagonal / 256 term keeps small bones (a phalanx) at the same
-    relative resolution; the node budget (256 MiB of float64) keeps very large creatures'
-    bones (metres long) in memory, at a relative resolution still finer than diagonal / 256 for
-    elongated shapes.
+    Why: trilinear interpolation is off by at most h^2/8 * sum_i |d2 phi / dx_i2|, and near a
+    surface whose principal curvature radii are >= R the distance field's Hessian has two
+    eigenvalues <= 1/R (and one 0), so the error is <= h^2 / (4 R): at h = 1 mm and R = 5 mm (a
+    tight bone curvature) 0.05 mm, small against a millimetre-scale collision offset; and 1 mm is
+    under half the sample humerus's mean edge (2.3 mm), so its facets are resolved (a 0.32 m
+    humerus gets 1 mm, 1.6 M nodes with 5 mm padding, a 2.4 s build). The diagonal / 256 term
+    keeps small bones (a phalanx) at the same relative resolution; the node budget (2^25 nodes,
+    256 MiB of float64) keeps metre-long creature bones in memory, at a coarser voxel.
     """
     V = np.asarray(V, dtype=np.float64)
     ext = V.max(axis=0) - V.min(axis=0)
