@@ -111,3 +111,14 @@ def test_resolve_function_matches_first_hit():
         assert np.allclose(res.V[i], first[i], atol=1.5e-9)
         assert np.linalg.norm(res.V[i] - first[i]) > 0
     assert np.array_equal(res.V[2], V2[2]) and res.stopped.tolist() == [True, True, False]
+
+
+def test_vertices_starting_inside_are_left_and_counted(cli, tmp_path):
+    """The method assumes s1 resolved; vertices already inside are not 'stopped on the way out'."""
+    ball = trimesh.creation.icosphere(subdivisions=3, radius=0.02)
+    bvh = BVH.build(np.asarray(ball.vertices), np.asarray(ball.faces, dtype=np.int64))
+    V1 = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.05]])      # the first starts at the ball's centre
+    V2 = V1 + [0.0, 0.0, -0.06]
+    res = resolve(V1, V2, [bvh])
+    assert res.started_inside.tolist() == [True, False]
+    assert np.array_equal(res.V[0], V2[0]) and res.stopped.tolist() == [False, True]

@@ -69,6 +69,12 @@ def command(before, after, output, colliders, offset, epsilon, units, overwrite,
     rep["colliders_considered"] = [colliders[i] for i in res.considered]
     rep["colliders_skipped"] = [colliders[i] for i in res.skipped]
     rep["offset_m"] = offset * sc
+    rep["started_inside"] = int(res.started_inside.sum())
+    if res.started_inside.any():
+        from muscle_cli.commands.options import log
+
+        log.warning("%d sculpted vertices start inside a collider in %s (that state was not resolved); "
+                    "they are left where %s puts them", int(res.started_inside.sum()), before, after)
     rep.output(out)
     text = s2.copy_with(res.V).to_text(units)
     with outs:

@@ -34,6 +34,7 @@ class ResolveResult:
     shortfall: np.ndarray
     considered: list[int]
     skipped: list[int]
+    started_inside: np.ndarray | None = None
 
 
 def resolve(V1: np.ndarray, V2: np.ndarray, colliders: list, offset: float = 0.0, eps: float = 0.0,
@@ -54,11 +55,13 @@ def resolve(V1: np.ndarray, V2: np.ndarray, colliders: list, offset: float = 0.0
     shortfall = np.zeros(len(V1))
     considered, skipped = [], []
     if len(idx) == 0:
-        return ResolveResult(out, moved, stopped, shortfall, considered, list(range(len(colliders))))
+        return ResolveResult(out, moved, stopped, shortfall, considered, list(range(len(colliders))),
+                             np.zeros(len(V1), dtype=bool))
     # broad phase: the box of all moved segments, grown by the offset, against each collider
     lo = np.minimum(V1[idx], V2[idx]).min(axis=0) - offset
     hi = np.maximum(V1[idx], V2[idx]).max(axis=0) + offset
     s = np.ones(len(idx))                      # fraction of the sculpt motion each vertex keeps
+    started_inside = np.zeros(len(idx), dtype=bool)
     for ci, bvh in enumerate(colliders):
         if not bvh.overlaps_box(lo, hi):
             skipped.append(ci)
@@ -66,13 +69,18 @@ def resolve(V1: np.ndarray, V2: np.ndarray, colliders: list, offset: float = 0.0
         considered.append(ci)
         t, tri = bvh.ray_first_hit(V1[idx], d[idx], 1.0)
         hit = tri >= 0
+        # the method assumes s1 is resolved; a vertex that starts inside a collider would be
+        # stopped on its way out: leave it as the sculpt put it and report it
+        inside = bvh.winding_number(V1[idx]) > 0.5
+        started_inside[inside] = True
+        hit &= ~inside
         back = np.where(dl[idx] > 0, offset / np.maximum(dl[idx], 1e-300), 0.0)
         t_stop = np.where(hit, np.maximum(0.0, t - back), 1.0)
         s = np.minimum(s, t_stop)
     if considered:
         # keep the end at least `offset` from every considered collider
         P = V1[idx] + s[:, None] * d[idx]
-        bad = _clearance(colliders, considered, P) < offset
+        bad = (_clearance(colliders, considered, P) < offset) & ~started_inside
         if bad.any():
             b = np.flatnonzero(bad)
             stay = _clearance(colliders, considered, V1[idx[b]]) < offset   # too close at the start
@@ -89,7 +97,9 @@ def resolve(V1: np.ndarray, V2: np.ndarray, colliders: list, offset: float = 0.0
     out[idx[stop]] = new[stop]
     stopped[idx[stop]] = True
     shortfall[idx] = (1.0 - s) * dl[idx]
-    return ResolveResult(out, moved, stopped, shortfall, considered, skipped)
+    inside_all = np.zeros(len(V1), dtype=bool)
+    inside_all[idx] = started_inside
+    return ResolveResult(out, moved, stopped, shortfall, considered, skipped, inside_all)
 
 
 def _clearance(colliders, considered, P):
