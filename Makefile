@@ -28,6 +28,7 @@ demo: setup
 	bash pipelines/demo.sh build/arm
 
 bench: setup
+	$(BIN)/python -m pip install --quiet -e '.[test,bench]'
 	$(BIN)/python benchmarks/run.py
 
 # Regenerates golden outputs for review (never run by tests).

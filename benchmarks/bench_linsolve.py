@@ -55,6 +55,17 @@ def newton_matrix(size: int):
     return len(T), Am
 
 
+def _print_rows(rows, ntet, n, Am, res):
+    for name, r in res.items():
+        if r is None:
+            rows.append(f"| {ntet:,} | {n:,} | {Am.nnz:,} | {name} | not run (see notes) | | | |")
+            continue
+        an, fac, sol, rel = r
+        rows.append(f"| {ntet:,} | {n:,} | {Am.nnz:,} | {name} | {'' if an is None else f'{an * 1e3:.2f}'} | "
+                    f"{fac * 1e3:.2f} | {'' if sol is None else f'{sol * 1e3:.3f}'} | {rel:.1e} |")
+    print("\n".join(rows[-len(res):]), flush=True)
+
+
 def _median(f, repeats):
     ts = []
     for _ in range(repeats):
@@ -116,6 +127,10 @@ def run() -> str:
         t_cg = _median(cg_j, reps)
         xj = cg_j()
         res[f"PCG Jacobi, rtol 1e-10 ({it[0]} its)"] = (None, t_cg, None, np.linalg.norm(Am @ xj - b) / np.linalg.norm(b))
+        if n > 20000:  # SuperLU's incomplete LU takes minutes here: not a candidate at this size
+            res["PCG ILU(1e-4)"] = None
+            _print_rows(rows, ntet, n, Am, res)
+            continue
         ilu_t = _median(lambda: spla.spilu(Am.tocsc(), drop_tol=1e-4, fill_factor=3), max(1, reps // 2))
         ilu = spla.spilu(Am.tocsc(), drop_tol=1e-4, fill_factor=3)
         Mi = spla.LinearOperator(Am.shape, ilu.solve)
@@ -127,14 +142,7 @@ def run() -> str:
         t_cgi = _median(cg_i, reps)
         xi = cg_i()
         res[f"PCG ILU(1e-4), rtol 1e-10 ({it[0]} its)"] = (None, ilu_t + t_cgi, None, np.linalg.norm(Am @ xi - b) / np.linalg.norm(b))
-        for name, r in res.items():
-            if r is None:
-                rows.append(f"| {ntet:,} | {n:,} | {Am.nnz:,} | {name} | not installable | | | |")
-                continue
-            an, fac, sol, rel = r
-            rows.append(f"| {ntet:,} | {n:,} | {Am.nnz:,} | {name} | {'' if an is None else f'{an * 1e3:.2f}'} | "
-                        f"{fac * 1e3:.2f} | {'' if sol is None else f'{sol * 1e3:.3f}'} | {rel:.1e} |")
-        print("\n".join(rows[-len(res):]), flush=True)
+        _print_rows(rows, ntet, n, Am, res)
     return "\n".join([
         "## Linear solvers on the Newton matrices (issue #3)",
         "",
@@ -143,7 +151,8 @@ def run() -> str:
         "iteration pays when only the values change (for PARDISO: numerical factorisation + solve, the symbolic "
         "analysis of the fixed pattern is done once and listed separately; for PCG: the whole solve). CHOLMOD via "
         "scikit-sparse does not build here (no SuiteSparse headers on the machine; its wheel is source-only); "
-        "cholespy bundles CHOLMOD but has no refactorisation API, so every call redoes the analysis.",
+        "cholespy bundles CHOLMOD but has no refactorisation API, so every call redoes the analysis; "
+        "incomplete LU (scipy's spilu) is skipped above 20k DOFs, where it takes minutes.",
         "",
         "| tets | DOFs | nnz | solver | analysis (once) | factor (per iteration) | solve | rel. residual |",
         "|---|---|---|---|---|---|---|---|",

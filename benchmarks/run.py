@@ -12,6 +12,7 @@ import os
 import platform
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
@@ -42,24 +43,48 @@ def machine() -> str:
 
 def main() -> int:
     only = sys.argv[1:]
-    sections = []
+    rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=HERE, capture_output=True, text=True).stdout.strip()
+    head = (f"# Benchmark results\n\nMachine: {machine()}.\nDate: {datetime.date.today().isoformat()}; commit {rev or '?'}.\n"
+            "Regenerate with `make bench` (all) or `python benchmarks/run.py bench_NAME ...` (those sections only,\n"
+            "the others kept from the previous RESULTS.md). Medians of repeated runs unless stated.\n")
+    out = HERE / "RESULTS.md"
+    old = _sections(out.read_text()) if out.exists() else {}
+    failed = 0
+    ran = 0
     for f in sorted(HERE.glob("bench_*.py")):
         if only and f.stem not in only:
             continue
-        spec = importlib.util.spec_from_file_location(f.stem, f)
-        mod = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(mod)
         print(f"== {f.stem}", flush=True)
-        sections.append(mod.run())
-    if not sections:
+        t0 = time.perf_counter()
+        try:
+            spec = importlib.util.spec_from_file_location(f.stem, f)
+            mod = importlib.util.module_from_spec(spec)
+            spec.loader.exec_module(mod)
+            text = mod.run()
+        except Exception as e:  # one broken benchmark must not lose the others' figures
+            failed += 1
+            text = f"## {f.stem}\n\nFAILED: {type(e).__name__}: {e}\n"
+        old[f.stem] = f"<!-- {f.stem} -->\n" + text.rstrip() + f"\n\n(section run time {time.perf_counter() - t0:.0f} s)\n"
+        ran += 1
+        out.write_text(head + "\n" + "\n".join(old[k] for k in sorted(old)))   # after every section
+    if not ran:
         print("no benchmarks found", file=sys.stderr)
         return 2
-    rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=HERE, capture_output=True, text=True).stdout.strip()
-    head = (f"# Benchmark results\n\nMachine: {machine()}.\nDate: {datetime.date.today().isoformat()}; commit {rev or '?'}.\n"
-            "Regenerate with `make bench`. Medians of repeated runs unless stated.\n")
-    (HERE / "RESULTS.md").write_text(head + "\n" + "\n".join(sections))
-    print(f"wrote {HERE / 'RESULTS.md'}")
-    return 0
+    print(f"wrote {out}")
+    return 1 if failed else 0
+
+
+def _sections(text: str) -> dict:
+    """Previous RESULTS.md sections keyed by benchmark name (marked by an HTML comment)."""
+    parts = {}
+    cur = None
+    for line in text.splitlines(keepends=True):
+        if line.startswith("<!-- bench_") and line.rstrip().endswith("-->"):
+            cur = line.strip()[5:-4].strip()
+            parts[cur] = ""
+        if cur:
+            parts[cur] += line
+    return parts
 
 
 if __name__ == "__main__":

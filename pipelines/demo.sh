@@ -16,8 +16,17 @@ for m in biceps brachialis; do
   "$muscle" tetra "sample_data/$m.obj" -o "$out/$m.vtu" --target-tets 2000 --overwrite \
     --report "$out/${m}_tetra.json" --preview "$out/${m}_tetra.png"
 done
-echo "== 3. selectors of the placement constraints on the biceps cage"
-"$muscle" check sample_data/place_biceps.json --cage "$out/biceps.vtu"
+echo "== 3. place the biceps against the humerus (SDF) and the brachialis (BVH)"
+"$muscle" place "$out/biceps.vtu" --constraints sample_data/place_biceps.json \
+  --bone sample_data/humerus.obj --muscle "$out/brachialis.vtu" \
+  -o "$out/biceps_placed.vtu" --render-out "$out/biceps_placed.obj" --overwrite \
+  --report "$out/place.json" --preview "$out/place.png"
+echo "== 4. a scripted sculpt op pushing the placed biceps back towards the brachialis, then resolve"
+"$muscle" brush "$out/biceps_placed.obj" -o "$out/biceps_sculpt.obj" --center 0.0,0.045,-0.2 --radius 0.035 \
+  --amount -0.006 --direction 0,1,0 --overwrite
+"$muscle" sculpt-resolve "$out/biceps_placed.obj" "$out/biceps_sculpt.obj" -o "$out/biceps_resolved.obj" \
+  --collider "$out/brachialis.render.obj" --collider sample_data/humerus.obj --offset 0.001 --overwrite \
+  --report "$out/resolve.json"
 echo
-echo "Previews: $out/biceps_tetra.png $out/brachialis_tetra.png"
-echo "Not built yet: place, brush, sculpt-resolve, wrap, simulate (see README, Status)."
+echo "Previews: $out/biceps_tetra.png $out/brachialis_tetra.png $out/place.png"
+echo "Not built yet: wrap, simulate, run (see README, Status)."

@@ -371,10 +371,12 @@ class Solver:
                 coupling += (1.0 / (h * h) + o.damping_mass / h) * self._mass_times(dx).ravel()
             rhs -= coupling[self.free]
         if not np.all(np.isfinite(rhs)):
-            raise _StepFailed("non-finite forces at the start of the step")
+            bad = int(np.sum(~np.isfinite(rhs)))
+            raise _StepFailed(f"non-finite forces at the start of the step ({bad} of {len(rhs)} DOFs)")
         d = self._solve(self._H, rhs)
         if not np.all(np.isfinite(d)):
-            raise _StepFailed("the linear solve returned non-finite values (singular system?)")
+            r0 = float(np.max(np.abs(rhs))) if len(rhs) else 0.0
+            raise _StepFailed(f"the linear solve returned non-finite values (singular system?; residual {r0:.3e} N)")
         x = x_n + dx
         x_fix = x.copy()
         x.reshape(-1)[self.free] += d
@@ -415,10 +417,12 @@ class Solver:
             self._assemble(self._H, nb, tb, ctx, first=False)
             d = self._solve(self._H, -gf)
             if not np.all(np.isfinite(d)):
-                raise _StepFailed(f"the linear solve returned non-finite values at Newton iteration {iters + 1}")
+                raise _StepFailed(f"the linear solve returned non-finite values at Newton iteration {iters + 1} "
+                                  f"(residual {resid:.3e} N)")
             slope = float(gf @ d)
             if slope >= 0:
-                raise _StepFailed(f"Newton direction is not a descent direction at iteration {iters + 1} (slope {slope:.3e})")
+                raise _StepFailed(f"Newton direction is not a descent direction at iteration {iters + 1} "
+                                  f"(slope {slope:.3e}, residual {resid:.3e} N)")
             s = 1.0
             xt = x.copy()
             while True:
@@ -433,7 +437,8 @@ class Solver:
                 s *= 0.5
                 cuts += 1
                 if s < 1e-10:
-                    raise _StepFailed(f"line search failed at Newton iteration {iters + 1} (energy {E:.6e} J)")
+                    raise _StepFailed(f"line search failed at Newton iteration {iters + 1} (energy {E:.6e} J, "
+                                      f"residual {resid:.3e} N)")
             x, E = xt, Et
             iters += 1
             step_norm = s * float(np.max(np.abs(d)))
