@@ -27,14 +27,16 @@ SAMPLE = ROOT / "sample_data"
 
 
 def _cage(tmp: Path, name: str, target: int) -> Path:
+    """The sample muscle's cage at about ``target`` tets (made once per target)."""
     from muscle_cli.cli import main
 
-    out = tmp / f"{name}.vtu"
-    try:
-        main(["tetra", str(SAMPLE / f"{name}.obj"), "-o", str(out), "--target-tets", str(target), "-q"])
-    except SystemExit as e:
-        if e.code:
-            raise
+    out = tmp / f"{name}_{target}.vtu"
+    if not out.exists():
+        try:
+            main(["tetra", str(SAMPLE / f"{name}.obj"), "-o", str(out), "--target-tets", str(target), "-q"])
+        except SystemExit as e:
+            if e.code:
+                raise
     return out
 
 
@@ -59,15 +61,15 @@ def scene(target: int, tmp: Path, newton: int):
     d = np.sort(np.linalg.norm(bic.points - c, axis=1))
     ins["radius"] = float(d[14] + 1e-6)
     cs = parse_constraints(place, SAMPLE / "place_biceps.json")
-    bc = bind_constraints(cs, bic.points, "biceps")
+    bc = bind_constraints(cs, bic.points, "biceps")   # the cage file is biceps_<target>.vtu
     hum = read_surface(SAMPLE / "humerus.obj")
     sdf, _ = load_or_build(hum.vertices, hum.triangles, default_voxel(hum.vertices), 0.01, tmp / "sdf")
     V, T = other_surface(bra, "m")
     colliders = [SDFCollider(sdf), SurfaceCollider(BVH.build(V, T), V)]
-    contact = ContactTerm(bic.tets, bic.embed_tet, bic.embed_weights, colliders, 0.001, 2000.0, damping=0.01, h=0.01)
+    contact = ContactTerm(bic.tets, bic.embed_tet, bic.embed_weights, colliders, 0.001, 2000.0, damping=0.0, h=0.01)
     params = element_params(bic.n_tets, "stvk", 50e3, 0.45)
     s = Solver(bic.points, bic.tets, [ElementGroup(0, bic.n_tets, material_id("stvk"), params)], 1060.0,
-               SolverOptions(dt=0.01, newton=newton, damping_stiffness=0.01), hard_nodes=bc.hard_nodes,
+               SolverOptions(dt=0.01, newton=newton, tol=1e-4, damping_stiffness=0.01), hard_nodes=bc.hard_nodes,
                hard_targets=bc.hard_targets, terms=[contact])
     return bic, bc, contact, s
 
@@ -101,7 +103,7 @@ def run() -> str:
         "",
         "Sample biceps cage (tetra --target-tets), origin fixed, ~15 insertion nodes on the sample manipulator "
         "(0.5 s of keys, then held), humerus SDF, brachialis render surface in a BVH, penalty contact 2,000 N/m with a "
-        "1 mm offset hull and 0.01 s contact damping, StVK E = 50 kPa, nu = 0.45, dt 0.01 s, Rayleigh stiffness 0.01 s; "
+        "1 mm offset hull (no contact damping: the CLI default), StVK E = 50 kPa, nu = 0.45, dt 0.01 s, Rayleigh stiffness 0.01 s; "
         "75 steps. The paper: 400 tets, 15 hard constraints, 100 collision constraints, ~15 fps.",
         "",
         "| tets | hard nodes | Newton its | steps/s (median) | steps/s (mean) | active contacts | elastic / contact+terms / solve | end penetration humerus / brachialis (mm) |",

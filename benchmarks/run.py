@@ -42,6 +42,7 @@ def machine() -> str:
 
 
 def main() -> int:
+    sys.path.insert(0, str(HERE))
     only = sys.argv[1:]
     rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=HERE, capture_output=True, text=True).stdout.strip()
     head = (f"# Benchmark results\n\nMachine: {machine()}.\nDate: {datetime.date.today().isoformat()}; commit {rev or '?'}.\n"
@@ -59,6 +60,7 @@ def main() -> int:
         try:
             spec = importlib.util.spec_from_file_location(f.stem, f)
             mod = importlib.util.module_from_spec(spec)
+            sys.modules[f.stem] = mod   # so worker processes (spawn) can import it by name
             spec.loader.exec_module(mod)
             text = mod.run()
         except Exception as e:  # one broken benchmark must not lose the others' figures

@@ -30,6 +30,7 @@ class ContactTerm:
     """
 
     name = "contact"
+    node_blocks = False   # its Hessian lives in tet blocks only
 
     def __init__(self, tets, embed_tet, embed_weights, colliders, offset: float, stiffness: float,
                  damping: float = 0.0, h: float = 0.01, margin: float | None = None, names=None):

@@ -211,6 +211,8 @@ class Solver:
         if np.any(g != 0):
             self.f_ext = self.f_ext + self.mass_nodes[:, None] * g[None, :]
         self.terms = list(terms or [])
+        # only soft/sliding terms write per-node blocks; contact couples inside tets
+        self._node_terms = any(getattr(t, "node_blocks", True) for t in self.terms)
         self.x = self.X.copy() if x0 is None else np.array(x0, dtype=np.float64)
         self.v = np.zeros((self.n, 3)) if v0 is None else np.array(v0, dtype=np.float64)
         self.t = float(t0)
@@ -302,7 +304,7 @@ class Solver:
             if self.opts.damping_stiffness:
                 g += self.opts.damping_stiffness / h * (ctx["Kn"] @ dn.ravel()).reshape(-1, 3)
         t0 = time.perf_counter()
-        nb = np.zeros((self.n, 3, 3)) if self.terms else None
+        nb = np.zeros((self.n, 3, 3)) if self._node_terms else None
         tet_blocks = []
         for term in self.terms:
             _, tb = term.add(x, g, nb)
@@ -325,7 +327,7 @@ class Solver:
                 H += cM * self._M_red_data
             if self.opts.damping_stiffness:
                 H += self.opts.damping_stiffness / h * self._Kn_red
-        if self.terms:
+        if self._node_terms:
             sel = self.node_map.reshape(-1)
             ok = sel >= 0
             np.add.at(H, sel[ok], nb.reshape(-1)[ok])
