@@ -57,6 +57,18 @@ def spindle_surface(nz: int, nseg: int):
     return V, np.array(F)
 
 
+WHY = """Where the 10x target is missed, and why (from the phase split): at 420 tets the step is
+so short (0.9 ms for StVK with 1 iteration) that Python glue between the numba kernels and the
+PARDISO call is most of it; VEGA's linear corotational element rotates a precomputed 12x12 rest
+stiffness (R K R^T after a polar decomposition), while ours evaluates the exact tangent including
+dR/dx, so corotational gains least (1.1x-2.7x at 420 tets).
+At 5,000 tets and above the sparse factorisation is 44-73% of the step (PARDISO's numeric
+factorisation: 5.4 ms at 3.6k DOFs, 271 ms at 28.6k DOFs on 2 cores), then assembly. Our Newton
+stops when converged (3.5 iterations on average where VEGA runs 5), which is where the 5-iteration
+rows gain. Next steps: reuse one factorisation as the PCG preconditioner across Newton
+iterations and steps (the factorisation then leaves the per-iteration path), a warped-stiffness
+option for the linearised corotational mode, and moving the per-step glue into numba."""
+
 SURFACES = {420: (8, 8, None), 5000: (30, 20, None), 50000: (50, 32, None), 200000: (80, 52, None)}
 
 
@@ -194,6 +206,8 @@ def run() -> str:
         "",
         f"Target: at least 10x VEGA at every size. Met in {sum(r >= 10 for r in ratios)} of {len(ratios)} rows "
         f"(ratios {min(ratios):.1f}x to {max(ratios):.1f}x).",
+        "",
+        WHY,
         "",
         "Accuracy of the same runs against a converged reference (30 Newton iterations, tol 1e-6 relative) at the end of "
         "the 100 steps, node distance relative to the bounding-box diagonal:",
