@@ -22,7 +22,7 @@ echo "== 3. place the biceps against the humerus (SDF) and the brachialis (BVH)"
   -o "$out/biceps_placed.vtu" --render-out "$out/biceps_placed.obj" --overwrite \
   --report "$out/place.json" --preview "$out/place.png"
 echo "== 4. a scripted sculpt op pushing the placed biceps back towards the brachialis, then resolve"
-"$muscle" brush "$out/biceps_placed.obj" -o "$out/biceps_sculpt.obj" --center 0.0,0.045,-0.2 --radius 0.035 \
+"$muscle" brush "$out/biceps_placed.obj" -o "$out/biceps_sculpt.obj" --center 0.0,0.022,-0.215 --radius 0.025 \
   --amount -0.006 --direction 0,1,0 --overwrite
 "$muscle" sculpt-resolve "$out/biceps_placed.obj" "$out/biceps_sculpt.obj" -o "$out/biceps_resolved.obj" \
   --collider "$out/brachialis.render.obj" --collider sample_data/humerus.obj --offset 0.001 --overwrite \
