@@ -106,13 +106,9 @@ def spindle_mesh(target: int):
     return X[used], remap[T]
 
 
-def _run_config(args, q):
-    import resource
-
-    from muscle_cli.fem.integrate import ElementGroup, Solver, SolverOptions
-    from muscle_cli.fem.materials import element_params, material_id
-
-    X, T, mat, newton, steps, solver = args
+def spindle_manipulator(X):
+    """The scene's hard nodes (z < 0.01 fixed, z > 0.29 moved +0.03 m in x over 0.5 s, then
+    held) and their target function t -> (h,3) m."""
     fixed = np.flatnonzero(X[:, 2] < 0.01)
     moved = np.flatnonzero(X[:, 2] > 0.29)
     hard = np.concatenate([fixed, moved])
@@ -121,6 +117,18 @@ def _run_config(args, q):
         out = X[hard].copy()
         out[len(fixed):, 0] += 0.03 * min(t / 0.5, 1.0)
         return out
+
+    return hard, targets
+
+
+def _run_config(args, q):
+    import resource
+
+    from muscle_cli.fem.integrate import ElementGroup, Solver, SolverOptions
+    from muscle_cli.fem.materials import element_params, material_id
+
+    X, T, mat, newton, steps, solver = args
+    hard, targets = spindle_manipulator(X)
 
     params = element_params(len(T), mat, 50e3, 0.45)
     opts = SolverOptions(dt=0.01, newton=newton, damping_stiffness=0.01, tol=1e-6, linear_solver=solver,

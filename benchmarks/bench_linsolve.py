@@ -24,21 +24,14 @@ sys.path.insert(0, str(HERE.parent))
 
 
 def newton_matrix(size: int):
-    from bench_fem import spindle_mesh
+    from bench_fem import spindle_manipulator, spindle_mesh
 
     from muscle_cli.fem import assembly as A
     from muscle_cli.fem.integrate import ElementGroup, Solver, SolverOptions
     from muscle_cli.fem.materials import element_params, material_id
 
     X, T = spindle_mesh(size)
-    fixed = np.flatnonzero(X[:, 2] < 0.01)
-    moved = np.flatnonzero(X[:, 2] > 0.29)
-    hard = np.concatenate([fixed, moved])
-
-    def targets(t):
-        out = X[hard].copy()
-        out[len(fixed):, 0] += 0.03 * min(t / 0.5, 1.0)
-        return out
+    hard, targets = spindle_manipulator(X)
 
     s = Solver(X, T, [ElementGroup(0, len(T), material_id("stvk"), element_params(len(T), "stvk", 50e3, 0.45))],
                1060.0, SolverOptions(dt=0.01, newton=1, damping_stiffness=0.01, project=True), hard_nodes=hard,

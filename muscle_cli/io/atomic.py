@@ -53,16 +53,22 @@ def check_output_path(path: str | os.PathLike, *, overwrite: bool, inputs: Itera
     return p
 
 
+def _temp_next_to(p: Path) -> Path:
+    """A new empty temporary file in ``p``'s folder with ``p``'s suffix (format-by-suffix
+    writers still work on it); the folder is created if needed."""
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{p.stem}.tmp-", suffix=p.suffix, dir=p.parent)
+    os.close(fd)
+    return Path(tmp)
+
+
 def atomic_write(path: str | os.PathLike, write: Callable[[Path], None]) -> Path:
     """Call ``write(tmp_path)`` on a temporary file next to ``path`` and rename it into place.
 
     If ``write`` raises, the temporary file is removed and ``path`` is left as it was.
     """
     p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.stem}.tmp-", suffix=p.suffix, dir=p.parent)
-    os.close(fd)
-    tmp_path = Path(tmp)
+    tmp_path = _temp_next_to(p)
     try:
         write(tmp_path)
         _publish(tmp_path, p)
@@ -101,10 +107,7 @@ class Outputs:
         p = Path(path)
         if not any(p.resolve() == q.resolve() for q in self._declared):
             raise RuntimeError(f"output {p} was not declared with Outputs.add")  # programming error
-        p.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{p.stem}.tmp-", suffix=p.suffix, dir=p.parent)
-        os.close(fd)
-        tmp_path = Path(tmp)
+        tmp_path = _temp_next_to(p)
         try:
             write(tmp_path)
         except BaseException:

@@ -143,8 +143,7 @@ class ObjMesh:
         out = []
         vi = 0
         vn_i = 0
-        vn_slot_set = self._vn_slots
-        vn_pos = set(vn_slot_set)
+        vn_pos = set(self._vn_slots)
         for li, line in enumerate(self._lines):
             if line is None:
                 out.append(vlines[vi])
