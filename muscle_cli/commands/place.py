@@ -41,14 +41,17 @@ class SDFCollider:
 
 
 class SurfaceCollider:
-    """Another muscle's render surface, rigid during placement: BVH signed distance."""
+    """Another muscle's render surface, rigid during placement: BVH signed distance.
+    ``max_dist`` prunes the search: farther points get phi = +-inf (and gradient 0)."""
+
+    bounded = True
 
     def __init__(self, bvh, V):
         self.bvh = bvh
         self.bounds = (V.min(axis=0), V.max(axis=0))
 
-    def phi_grad(self, P):
-        phi, grad, _, _ = self.bvh.signed_distance(P)
+    def phi_grad(self, P, max_dist=np.inf):
+        phi, grad, _, _ = self.bvh.signed_distance(P, max_dist=max_dist)
         return phi, grad
 
 

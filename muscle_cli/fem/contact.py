@@ -48,6 +48,8 @@ class ContactTerm:
         self.cand: list[np.ndarray] = [np.zeros(0, dtype=np.int64) for _ in self.colliders]
         self.n_fixed: list[np.ndarray] = [np.zeros((0, 3)) for _ in self.colliders]
         self.p_start = None
+        self.p_ref = None          # render vertex positions when the candidates were last built
+        self.refreshes = 0
         self.active_count = 0
 
     def points(self, x: np.ndarray, idx=None) -> np.ndarray:
@@ -57,23 +59,35 @@ class ContactTerm:
         return np.einsum("kj,kjd->kd", self.w[idx], x[self.nodes[idx]])
 
     def begin_step(self, x_n: np.ndarray, h: float) -> None:
-        """Candidate vertices per collider, once per (sub)step: those within offset + margin
-        (the margin bounds how far a vertex can travel in one step; the solver's steps are far
-        smaller than the default 5 offsets + 1 mm)."""
+        """Candidate vertices per collider: those within offset + margin when the candidate set
+        was last built; it is rebuilt once any vertex has moved half a margin since then (phi
+        is 1-Lipschitz, so a non-candidate is still more than offset + margin/2 away, and the
+        other half margin covers the motion within the step; the solver's steps move far less
+        than the default 5 offsets + 1 mm). Contact normals of the candidates at x_n."""
         p = self.points(x_n)
         self.p_start = p
         self.h = float(h)
+        moved = np.inf if self.p_ref is None else float(np.sqrt(np.max(np.einsum("ij,ij->i", p - self.p_ref, p - self.p_ref))))
+        r = self.delta + self.margin
+        if moved > 0.5 * self.margin:
+            for ci, col in enumerate(self.colliders):
+                pre = np.arange(len(p))
+                box = getattr(col, "bounds", None)
+                if box is not None:  # cheap broad phase: only vertices near the collider's box
+                    lo, hi = box
+                    pre = np.flatnonzero(np.all((p >= lo - r) & (p <= hi + r), axis=1))
+                if not len(pre):
+                    phi = np.zeros(0)
+                elif getattr(col, "bounded", False):  # a BVH prunes everything farther than r
+                    phi, _ = col.phi_grad(p[pre], max_dist=r)
+                else:
+                    phi, _ = col.phi_grad(p[pre])
+                self.cand[ci] = pre[phi < r]
+            self.p_ref = p
+            self.refreshes += 1
         for ci, col in enumerate(self.colliders):
-            pre = np.arange(len(p))
-            box = getattr(col, "bounds", None)
-            if box is not None:  # cheap broad phase: only vertices near the collider's box
-                lo, hi = box
-                r = self.delta + self.margin
-                pre = np.flatnonzero(np.all((p >= lo - r) & (p <= hi + r), axis=1))
-            phi, g = col.phi_grad(p[pre]) if len(pre) else (np.zeros(0), np.zeros((0, 3)))
-            keep = phi < self.delta + self.margin
-            self.cand[ci] = pre[keep]
-            self.n_fixed[ci] = g[keep]
+            idx = self.cand[ci]
+            self.n_fixed[ci] = col.phi_grad(p[idx])[1] if len(idx) else np.zeros((0, 3))
 
     def begin_iteration(self, x: np.ndarray, t: float) -> None:
         """Nothing changes within a step: the candidates and the damping normals are fixed at
