@@ -18,6 +18,7 @@ import pytest
 from scipy.integrate import quad
 from scipy.spatial.transform import Rotation
 
+from meshgen import jittered_grid
 from muscle_cli.fem import kernels as K
 from muscle_cli.fem import materials as M
 
@@ -304,29 +305,7 @@ def test_muscle_projection_modes_match_numpy():
 # ----------------------------------------------------------------------------------------------
 # rigid motions and the patch test
 # ----------------------------------------------------------------------------------------------
-def _grid(nc, size=0.01, seed=0, jitter=0.15):
-    """Jittered nc^3-cube grid, 6 Kuhn tets per cube, positively oriented."""
-    rng = np.random.default_rng(seed)
-    g = np.arange(nc + 1)
-    X = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3) * (size / nc)
-    X = X + jitter * size / nc * rng.uniform(-1, 1, X.shape)
-
-    def nid(ijk):
-        return (ijk[:, 0] * (nc + 1) + ijk[:, 1]) * (nc + 1) + ijk[:, 2]
-
-    cubes = np.stack(np.meshgrid(*(np.arange(nc),) * 3, indexing="ij"), -1).reshape(-1, 3)
-    tets = []
-    for perm in itertools.permutations(range(3)):
-        o = np.zeros(3, int)
-        verts = [nid(cubes)]
-        for ax in perm:
-            o[ax] += 1
-            verts.append(nid(cubes + o))
-        tets.append(np.stack(verts, 1))
-    T = np.concatenate(tets)
-    d = np.linalg.det(np.stack([X[T[:, a]] - X[T[:, 0]] for a in (1, 2, 3)], -1))
-    T[d < 0] = T[d < 0][:, [0, 2, 1, 3]]
-    return X, T
+_grid = jittered_grid  # shared with the assembly tests (tests/meshgen.py)
 
 
 @pytest.mark.parametrize("name", ALL)

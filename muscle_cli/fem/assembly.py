@@ -202,13 +202,7 @@ def fill_csr(scatter, hess, data):
     """
     for k in range(data.shape[0]):
         data[k] = 0.0
-    m = scatter.shape[0]
-    for e in range(m):
-        for i in range(12):
-            for j in range(12):
-                k = scatter[e, i, j]
-                if k >= 0:
-                    data[k] += hess[e, i, j]
+    add_csr(scatter, hess, 1.0, data)   # scaling by 1.0 is exact: same sums as a plain scatter
 
 
 @njit(cache=True)
