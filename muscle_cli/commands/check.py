@@ -110,27 +110,15 @@ def check_json(path: Path, cage_path: str | None, units: str) -> list[str]:
 
 
 def check_spec(path: Path) -> list[str]:
-    import yaml
+    """A pipeline spec, validated by the same code as `muscle run --validate` (muscle_cli.io.spec)."""
+    from muscle_cli.io.spec import load_spec
 
-    from muscle_cli.cli import COMMANDS
-    from muscle_cli.io.validate import Doc
-
-    doc = Doc(path)
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        where = f" line {mark.line + 1} column {mark.column + 1}" if mark else ""
-        raise InputError(f"{path}{where}: invalid YAML ({getattr(e, 'problem', None) or e})") from None
-    doc.obj(data, "", required=("version", "steps"), optional=("vars",))
-    steps = doc.list(data["steps"], "steps", nonempty=True)
-    runnable = [n for n in COMMANDS if n not in ("check", "run", "study")]
-    for i, s in enumerate(steps):
-        if not isinstance(s, dict) or "run" not in s:
-            raise doc.fail(f"steps[{i}]", "expected an object with a 'run' key naming a subcommand")
-        doc.string(s["run"], f"steps[{i}].run", choices=tuple(runnable))
-    return [f"{path}: pipeline spec OK ({len(steps)} steps: {', '.join(s['run'] for s in steps)}); "
-            "full validation is `muscle run --validate` (issue #8)"]
+    spec = load_spec(path)
+    lines = [f"{path}: pipeline spec OK ({len(spec.steps)} steps, version {spec.version}; cache {spec.cache or '(none)'})"]
+    for st in spec.ordered():
+        needs = ", ".join(f"step {d}" for d in sorted(st.deps))
+        lines.append(f"  {st.label}: {len(st.inputs)} inputs, {len(st.outputs)} outputs" + (f"; needs {needs}" if needs else ""))
+    return lines
 
 
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
