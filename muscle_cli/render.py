@@ -166,3 +166,141 @@ def place_preview(path: str | Path, render_V0: np.ndarray, render_V1: np.ndarray
         p.camera.parallel_scale = 0.55 * ext * max(1.0, size[1] / (size[0] / 2)) / max(1.0, size[1] / (size[0] / 2))
     p.screenshot(str(path), return_img=False)
     p.close()
+
+
+ACTIVE = "#c0392b"      # fully activated muscle
+PASSIVE = "#e9c9c0"     # resting muscle
+
+
+def _activation_colour(a: float) -> tuple:
+    """Muscle colour for activation ``a`` in [0, 1]: pale at rest to saturated red."""
+    c0 = np.array([int(PASSIVE[i:i + 2], 16) for i in (1, 3, 5)]) / 255.0
+    c1 = np.array([int(ACTIVE[i:i + 2], 16) for i in (1, 3, 5)]) / 255.0
+    return tuple((1 - a) * c0 + a * c1)
+
+
+def simulate_sheet(path: str | Path, frames: list, *, title: str = "", cols: int = 3, panel=(600, 700),
+                   view=(1.0, 0.0, 0.0)) -> None:
+    """PNG contact sheet at ``path``: one panel per frame, ``frames`` a list of
+    (time s, muscles [(name, V (k,3) m, F (f,3), activation)], bones [(name, V (n,3) m, F (f,3))]).
+    Muscles are coloured by activation (pale at rest, red when fully active), bones ivory and
+    translucent; one fixed camera (looking along -``view``, default from the lateral side, z up)
+    framing the muscles over all frames, so the panels compare directly."""
+    pv = _pyvista()
+    allV = np.vstack([V for _, items, _ in frames for _, V, _, _ in items])
+    lo, hi = allV.min(axis=0), allV.max(axis=0)
+    c = 0.5 * (lo + hi)
+    ext = float(np.max(hi - lo))
+    rows = (len(frames) + cols - 1) // cols
+    ncols = min(cols, len(frames))
+    p = pv.Plotter(off_screen=True, window_size=[panel[0] * ncols, panel[1] * rows], shape=(rows, ncols), border=False)
+    eye = np.asarray(view, dtype=float)
+    eye /= np.linalg.norm(eye)
+    for k, (t, items, bones) in enumerate(frames):
+        p.subplot(k // ncols, k % ncols)
+        p.set_background(BACKGROUND)
+        for name, V, F in bones:
+            p.add_mesh(_polydata(pv, V, F), color=BONE, opacity=0.45, smooth_shading=True)
+        label = []
+        for name, V, F, a in items:
+            p.add_mesh(_polydata(pv, V, F), color=_activation_colour(float(a)), smooth_shading=True,
+                       specular=0.2)
+            label.append(f"{name} {a:.2f}")
+        p.add_text(f"t = {t:.2f} s   activation " + ", ".join(label), font_size=9, color="black")
+        if k == 0 and title:
+            p.add_text(title, position="lower_left", font_size=9, color="black")
+        p.camera.focal_point = c
+        p.camera.position = c + eye * 4.0 * ext
+        p.camera.up = (0.0, 0.0, 1.0)
+        p.enable_parallel_projection()
+        p.camera.parallel_scale = 0.55 * ext
+    p.screenshot(str(path), return_img=False)
+    p.close()
+
+
+def simulate_plot(path: str | Path, records: list, names: list) -> None:
+    """PNG plot at ``path``: activation, volume change (%) and mean belly / tendon fibre stretch
+    against time, one line per muscle, from the simulate report's per-frame records."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = [r["time_s"] for r in records]
+    fig, ax = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
+    for n in names:
+        ax[0].plot(t, [r["activation"][n] for r in records], label=n)
+        ax[1].plot(t, [100 * r["volume_change"][n] for r in records], label=n)
+        fs = [r["fibre_stretch"].get(n) for r in records]
+        if all(f is not None and f["belly_mean"] is not None for f in fs):
+            ax[2].plot(t, [f["belly_mean"] for f in fs], label=f"{n} belly")
+        if all(f is not None and f["tendon_mean"] is not None for f in fs):
+            ax[2].plot(t, [f["tendon_mean"] for f in fs], "--", label=f"{n} tendon")
+    ax[0].set_ylabel("activation")
+    ax[0].set_ylim(-0.05, 1.05)
+    ax[1].set_ylabel("volume change (%)")
+    ax[2].set_ylabel("mean fibre stretch")
+    ax[2].set_xlabel("time (s)")
+    for a in ax:
+        a.grid(True, alpha=0.3)
+        a.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(str(path), dpi=100, format="png", metadata={"Software": None})
+    plt.close(fig)
+
+
+def wrap_preview(path: str | Path, x0: np.ndarray, x1: np.ndarray, T: np.ndarray, render_V0: np.ndarray,
+                 render_V1: np.ndarray, render_F: np.ndarray, phi0: np.ndarray, phi1: np.ndarray, *, title: str = "",
+                 size=(1600, 900)) -> None:
+    """PNG at ``path``: the cage surface before (``x0`` (n,3) m) and after the wrap (``x1``),
+    tets ``T`` (m,4), the after one coloured by how far its nodes moved (pale 0 to purple at the
+    largest, mm);
+    the render mesh before / after (``render_V0``, ``render_V1`` (k,3) m, ``render_F`` (f,3))
+    translucent, and its vertices outside the cage (signed distances ``phi0`` / ``phi1`` (k,) m
+    to the cage surface, > 0 outside) as blue dots. The camera looks at the sculpted side (from
+    the moved vertices' side of the long axis), the long axis across the image."""
+    from muscle_cli.geometry.fibres import principal_axis
+    from muscle_cli.io.cage import boundary_faces
+
+    pv = _pyvista()
+    B = boundary_faces(T)
+    c, a = principal_axis(x1)
+    moved = np.linalg.norm(render_V1 - render_V0, axis=1) > 0
+    # look at the sculpted side: from the moved vertices' side of the axis, horizontally
+    eye = render_V0[moved].mean(axis=0) - c if moved.any() else np.zeros(3)
+    eye = eye - (eye @ a) * a
+    if np.linalg.norm(eye) < 1e-9:
+        _, _, vt = np.linalg.svd(x1 - c, full_matrices=False)
+        eye = vt[2] if abs(vt[2] @ a) < 0.9 else vt[1]
+    eye = eye / np.linalg.norm(eye)
+    up = np.cross(eye, a)
+    length = float(np.ptp((x1 - c) @ a))
+    disp = 1e3 * np.linalg.norm(x1 - x0, axis=1)
+    dmax = max(float(disp.max()), 1e-6)
+    p = pv.Plotter(off_screen=True, window_size=list(size), shape=(2, 1), border=False)
+    for row, (X, V, phi, label) in enumerate(((x0, render_V0, phi0, "before"), (x1, render_V1, phi1, "after"))):
+        p.subplot(row, 0)
+        p.set_background(BACKGROUND)
+        cs = _polydata(pv, X, B)
+        if row == 0:
+            p.add_mesh(cs, color=BELLY_PALE, show_edges=True, edge_color="#9a8478", line_width=0.5)
+        else:
+            cs.point_data["moved_mm"] = disp
+            p.add_mesh(cs, scalars="moved_mm", cmap=[BELLY_PALE, "#ffd34d", "#ff7f0e", "#c0392b", "#5b0a8a"], clim=[0, dmax], show_edges=True, edge_color="#3a2a20",
+                       line_width=0.4, scalar_bar_args={"title": "node moved (mm)", "color": "black", "fmt": "%.2f",
+                                                        "position_x": 0.05, "position_y": 0.05, "width": 0.35})
+        p.add_mesh(_polydata(pv, V, render_F), color=BONE, opacity=0.25, smooth_shading=True)
+        out = phi > 0
+        if out.any():
+            p.add_mesh(pv.PolyData(V[out]), color="#1f5fbf", point_size=3, render_points_as_spheres=True)
+        p.add_text(f"{title} {label}: cage surface" + (" (coloured by node motion)" if row else "")
+                   + f", render mesh translucent; {int(out.sum())} of {len(V)} render vertices outside the cage (blue)"
+                   + (f", up to {1e3 * float(phi[out].max()):.2f} mm" if out.any() else ""), font_size=9, color="black")
+        p.camera.focal_point = c
+        p.camera.position = c + eye * 3.0 * length
+        p.camera.up = up
+        p.enable_parallel_projection()
+        p.reset_camera()
+        p.camera.parallel_scale = 0.2 * length
+    p.screenshot(str(path), return_img=False)
+    p.close()

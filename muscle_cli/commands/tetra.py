@@ -18,6 +18,9 @@ from muscle_cli.commands.options import common, log, overwrite_opt, preview_opt,
 from muscle_cli.errors import ComputeError, InputError
 
 DEFAULT_TARGET = 2000
+# m: 0.1 mm, well under the distances by which render vertices stick out of a default cage (0.3 to
+# 2.6 mm on the sample biceps), so it adds little volume, and far above round-off
+DEFAULT_ENCLOSE_MARGIN = 1e-4
 
 
 def parse_selector(text: str, option: str):
@@ -89,19 +92,26 @@ def _read_input(path: Path, units: str, repair: bool):
 @click.option("--mesher", type=click.Choice(["tetgen", "ftetwild"]), default="tetgen", show_default=True,
               help="TetGen (default) or fTetWild (needs the pytetwild package).")
 @click.option("--repair", is_flag=True, help="Repair an invalid input surface with MeshFix (pymeshfix) instead of refusing it.")
+@click.option("--enclose", is_flag=True,
+              help="Push the cage surface out, locally, until every render vertex is inside it by --enclose-margin (TetGen only).")
+@click.option("--enclose-margin", type=click.FloatRange(min=0, min_open=True), default=None,
+              help=f"How far inside the cage every render vertex must be with --enclose, in m. Default {DEFAULT_ENCLOSE_MARGIN:g}.")
 @units_opt
 @overwrite_opt
 @report_opt
 @preview_opt
 @common
 def command(surface, output, target_tets, max_volume, min_dihedral, radius_edge, cage_faces, render_path,
-            origin, insertion, tendon_fraction, mesher, repair, units, overwrite, report_path, preview_path):
+            origin, insertion, tendon_fraction, mesher, repair, enclose, enclose_margin, units, overwrite, report_path,
+            preview_path):
     """Tet cage, embedded render mesh, fibre field and tendon/belly regions from a surface.
 
     The cage surface is an isotropic remesh of a copy of SURFACE (TetGen keeps every boundary
     triangle, so a full-resolution render surface would give tens of thousands of tets); the
     render mesh keeps its full resolution and is embedded (containing tet + barycentric weights
     per vertex). Fibres follow the gradient of a harmonic field from origin to insertion.
+    With --enclose the cage surface is pushed out where render vertices stick out of it, so
+    that the cage contains the whole render mesh (the report gives the volume it added).
 
     \b
     Examples:
@@ -109,6 +119,7 @@ def command(surface, output, target_tets, max_volume, min_dihedral, radius_edge,
       muscle tetra brachialis.obj -o brachialis.vtu --cage-faces 800 --max-volume 5e-8
       muscle tetra biceps.obj -o b.vtu --origin '{"sphere": {"center": [0, 0.03, 0], "radius": 0.01}}' \\
           --insertion '{"sphere": {"center": [0, 0.03, -0.33], "radius": 0.01}}' --report b.json
+      muscle tetra sample_data/biceps.obj -o biceps_enclosed.vtu --target-tets 2000 --enclose --enclose-margin 2e-4
     """
     from muscle_cli.io.atomic import Outputs
     from muscle_cli.io.cage import Cage, render_sidecar, write_cage
@@ -127,6 +138,11 @@ def command(surface, output, target_tets, max_volume, min_dihedral, radius_edge,
         raise InputError("--target-tets and --max-volume both given; expected one of them (the target sets the volume bound)")
     if (origin is None) != (insertion is None):
         raise InputError(f"{'--origin' if origin else '--insertion'} given alone; expected both --origin and --insertion, or neither")
+    if enclose_margin is not None and not enclose:
+        raise InputError(f"--enclose-margin {enclose_margin:g} given without --enclose; pass --enclose too")
+    if enclose and mesher != "tetgen":
+        raise InputError(f"--enclose needs --mesher tetgen (--mesher {mesher} makes its own boundary surface)")
+    margin = DEFAULT_ENCLOSE_MARGIN if enclose_margin is None else enclose_margin
     if target_tets is None and max_volume is None and cage_faces is None:
         target_tets = DEFAULT_TARGET
     sel_o = parse_selector(origin, "--origin") if origin else None
@@ -161,6 +177,23 @@ def command(surface, output, target_tets, max_volume, min_dihedral, radius_edge,
             log.debug(line)
         t0 = lap("cage_surface_and_tets", t0)
         timings.update({"cage_surface_and_tets.remesh": cm.timings["remesh_s"], "cage_surface_and_tets.mesher": cm.timings["mesher_s"]})
+        enc = None
+        if enclose:
+            from muscle_cli.geometry.enclose import enclose as enclose_surface
+            from muscle_cli.geometry.tetra import CageSurface, tetrahedralize
+
+            enc = enclose_surface(cm.surface.V, cm.surface.F, render.vertices, margin)
+            # the volume bound scaled with the volume, so the tet count stays where the search put it
+            mv = cm.max_volume * (1.0 + enc.volume_increase) if cm.max_volume else None
+            X, T = tetrahedralize(enc.V, cm.surface.F, mesher="tetgen", max_volume=mv, radius_edge=radius_edge,
+                                  min_dihedral=min_dihedral)
+            cm.surface = CageSurface(enc.V, cm.surface.F, cm.surface.h, cm.surface.attempts)
+            cm.tetgen_runs += 1
+            log.info(f"--enclose: {enc.outside_before} render vertices were not inside by {margin:g} m (max "
+                     f"{enc.outside_max_before_m * 1000:.3g} mm outside); {enc.moved_vertices} cage vertices pushed "
+                     f"out by up to {enc.push.max() * 1000:.3g} mm in {enc.iterations} iterations, "
+                     f"{100 * enc.volume_increase:+.2f} % volume")
+            t0 = lap("enclose", t0)
         q = tet_quality(X, T)
         if q["inverted_tets"]:
             raise ComputeError(f"{mesher} returned {q['inverted_tets']} inverted or flat tets; expected none")
@@ -220,6 +253,7 @@ def command(surface, output, target_tets, max_volume, min_dihedral, radius_edge,
                    + f"; volume {q['volume_m3']:.6g} m^3 ({100 * vol_err:+.2f} % vs surface)"
                    + f"; dihedral {q['dihedral_min_deg']:.1f}..{q['dihedral_max_deg']:.1f} deg"
                    + f"; render vertices {len(render.vertices)} embedded, {n_out} outside"
+                   + (f" (enclosed by {margin:g} m, {100 * enc.volume_increase:+.2f} % volume)" if enc else "")
                    + (f" (max {emb.distance.max() * 1000:.3g} mm)" if n_out else "")
                    + f"; tendon tets {int(region.sum())}")
         if rep_p is not None:
@@ -230,12 +264,13 @@ def command(surface, output, target_tets, max_volume, min_dihedral, radius_edge,
                 if p is not None:
                     rep.output(p)
             for c in (["repair"] if repaired else []) + (["remesh"] if cs.h is not None and mesher == "tetgen" else []) + \
-                    [mesher, "embedding", "fibres", "regions"] + (["preview"] if prev_p else []):
+                    (["enclose"] if enc else []) + [mesher, "embedding", "fibres", "regions"] + (["preview"] if prev_p else []):
                 rep.component(c)
             rep["mesher"] = mesher
             rep["options"] = {"target_tets": target_tets, "max_volume_m3": max_volume, "cage_faces": cage_faces,
                               "min_dihedral_deg": min_dihedral, "radius_edge": radius_edge,
-                              "tendon_fraction": tendon_fraction, "repair": repair}
+                              "tendon_fraction": tendon_fraction, "repair": repair, "enclose": enclose,
+                              "enclose_margin_m": margin if enclose else None}
             rep["cage_surface"] = {"remeshed": cs.h is not None, "faces": int(len(cs.F)), "vertices": int(len(cs.V)),
                                    "edge_length_m": cs.h, "remesh_attempts": cs.attempts,
                                    "input_triangles": int(len(mesh.triangles))}
@@ -249,6 +284,15 @@ def command(surface, output, target_tets, max_volume, min_dihedral, radius_edge,
                                 "outside_max_m": float(emb.distance.max()) if n_out else 0.0,
                                 "outside_mean_m": float(emb.distance[emb.outside].mean()) if n_out else 0.0,
                                 "reconstruction_error_max_m": float(err.max())}
+            if enc is not None:
+                rep["enclose"] = {"margin_m": margin, "iterations": enc.iterations,
+                                  "render_not_inside_before": enc.outside_before,
+                                  "render_outside_max_before_m": enc.outside_max_before_m,
+                                  "render_min_inside_m": enc.min_inside_m,
+                                  "cage_vertices_pushed": enc.moved_vertices, "cage_vertices": int(len(enc.V)),
+                                  "push_max_m": float(enc.push.max()), "push_mean_m": float(enc.push.mean()),
+                                  "volume_before_m3": enc.volume_before_m3, "volume_after_m3": enc.volume_after_m3,
+                                  "volume_increase": enc.volume_increase}
             rep["fibres"] = {"origin_nodes": int(len(o_idx)), "insertion_nodes": int(len(i_idx)),
                              "ends": "selectors" if sel_o is not None else "principal axis extremes"}
             rep["regions"] = {"belly_tets": int((region == 0).sum()), "tendon_tets": int((region == 1).sum())}

@@ -104,7 +104,12 @@ def embed_points(X: np.ndarray, T: np.ndarray, P: np.ndarray, k: int = 8) -> Emb
         faces = T[:, local].reshape(-1, 3)
         owner = np.repeat(np.arange(len(T)), 4)
         key = np.sort(faces, axis=1)
-        _, inv, cnt = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+        nn = len(X)
+        if nn < 2_000_000:   # one int64 key per face (n^3 < 2^63): a 1-D unique, 10x the row-wise one
+            _, inv, cnt = np.unique((key[:, 0] * nn + key[:, 1]) * nn + key[:, 2], return_inverse=True,
+                                    return_counts=True)
+        else:
+            _, inv, cnt = np.unique(key, axis=0, return_inverse=True, return_counts=True)
         bmask = cnt[inv.reshape(-1)] == 1
         bf, bo = faces[bmask], owner[bmask]
         _, d, tri = TriangleMesh(X, bf).closest(P[out])
