@@ -41,7 +41,8 @@ def _cage(tmp: Path, name: str, target: int) -> Path:
 
 
 def scene(target: int, tmp: Path, newton: int):
-    from muscle_cli.commands.place import SDFCollider, SurfaceCollider, other_surface
+    from muscle_cli.commands.place import other_surface
+    from muscle_cli.fem.colliders import SDFCollider, SurfaceCollider
     from muscle_cli.fem.constraints import bind_constraints
     from muscle_cli.fem.contact import ContactTerm
     from muscle_cli.fem.integrate import ElementGroup, Solver, SolverOptions

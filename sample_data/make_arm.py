@@ -36,7 +36,7 @@ fronts (humerus, then the elbow and the ulna); the biceps' belly is offset into 
 depths measured with trimesh (``trimesh.proximity.signed_distance``), and recorded in arm.json.
 
 Outputs: humerus.obj, forearm.obj (objects ``radius`` and ``ulna``), biceps.obj, brachialis.obj,
-place_biceps.json, simulate_arm.json, activation.json, arm.json.
+place_biceps.json, place_brachialis.json, simulate_arm.json, activation.json, arm.json.
 """
 
 from __future__ import annotations
@@ -202,6 +202,8 @@ TROCHLEA_C = np.array([-0.0105, 0.0055, -0.3010])
 CAPITULUM_C = np.array([0.0125, 0.0055, -0.2990])
 HINGE_AXIS = unit(CAPITULUM_C - TROCHLEA_C)
 HINGE_PIVOT = 0.5 * (TROCHLEA_C + CAPITULUM_C)
+FLEXION_DEG = 90.0      # simulate_arm.json: the forearm flexes this much ...
+FLEXION_TIME = 1.0      # ... by this time (s)
 
 HEAD_C = np.array([-0.0075, -0.0045, -0.0245])
 HEAD_R = 0.0240
@@ -1087,18 +1089,27 @@ def generate(outdir, log=print):
     s_borig, n_borig = tip_sphere(brach.V, bp_top, [0.0, -0.001, 0.0])
     s_bins, n_bins = tip_sphere(brach.V, bp_bot, [0.0, -0.001, 0.0])
     z_top, z_bot = float(bp_top[2]), float(bp_bot[2])
-    simulate = {"version": 1, "constraints": [
+    # The forearm flexes 90 degrees about the elbow hinge over the contraction (quaternion of
+    # the axis-angle rotation); both insertions ride on it.
+    flex = np.radians(FLEXION_DEG)
+    q_flex = [math.cos(flex / 2)] + [math.sin(flex / 2) * float(a) for a in HINGE_AXIS]
+    simulate = {"version": 1,
+                "bones": {"forearm": {"pivot": v6(HINGE_PIVOT),
+                                      "keys": [{"time": 0.0, "rotate": [0.0, 0.0, 0.0]},
+                                               {"time": FLEXION_TIME, "quat": [round(q, 9) for q in q_flex]}]}},
+                "constraints": [
         {"name": "biceps_origin", "muscle": "biceps", "type": "hard",
          "select": {"sphere": s_orig}},
         # Either where placement leaves the insertion (the placed biceps) or, for a run on the
         # unplaced template, its own tip: the two spheres are 2 cm apart, so each picks one.
-        {"name": "biceps_insertion", "muscle": "biceps", "type": "hard",
+        {"name": "biceps_insertion", "muscle": "biceps", "type": "hard", "bone": "forearm",
          "select": {"any": [{"sphere": s_ins_placed}, {"sphere": s_ins}]}},
-        {"name": "biceps_fascia", "muscle": "biceps", "type": "soft",
-         "select": {"near": {"mesh": "brachialis.obj", "distance": 0.004}}, "stiffness": 1000.0},
+        # Fascia: the biceps' posterior face is tied to the brachialis it lies on.
+        {"name": "biceps_fascia", "muscle": "biceps", "type": "soft", "to": "brachialis",
+         "select": {"near": {"mesh": "brachialis.obj", "distance": 0.004}}, "stiffness": 200.0},
         {"name": "brachialis_origin", "muscle": "brachialis", "type": "hard",
          "select": {"sphere": s_borig}},
-        {"name": "brachialis_insertion", "muscle": "brachialis", "type": "hard",
+        {"name": "brachialis_insertion", "muscle": "brachialis", "type": "hard", "bone": "forearm",
          "select": {"sphere": s_bins}},
         {"name": "brachialis_glide", "muscle": "brachialis", "type": "sliding",
          "select": {"all": [
@@ -1106,6 +1117,12 @@ def generate(outdir, log=print):
              {"box": {"min": [-1.0, -1.0, f6(z_bot + 0.02)], "max": [1.0, 1.0, f6(z_top - 0.015)]}},
          ]},
          "surface": "humerus.obj", "stiffness": 5000.0},
+    ]}
+    # The brachialis is placed where it is (its ends held): placement only pushes it out of the
+    # humerus it sinks into.
+    place_brachialis = {"version": 1, "constraints": [
+        {"name": "origin", "muscle": "brachialis", "type": "hard", "select": {"sphere": s_borig}},
+        {"name": "insertion", "muscle": "brachialis", "type": "hard", "select": {"sphere": s_bins}},
     ]}
     activation = {"version": 1, "keys": [{"time": 0.0, "value": 0.0},
                                          {"time": 0.5, "value": 1.0},
@@ -1168,6 +1185,7 @@ def generate(outdir, log=print):
         },
         "constraints": {
             "placement": "place_biceps.json",
+            "placement_brachialis": "place_brachialis.json",
             "simulation": "simulate_arm.json",
             "activation": "activation.json",
             "note": "place_biceps.json moves the biceps' insertion tip from the template "
@@ -1199,6 +1217,7 @@ def generate(outdir, log=print):
         },
     }
     files["place_biceps.json"] = dump_json(place)
+    files["place_brachialis.json"] = dump_json(place_brachialis)
     files["simulate_arm.json"] = dump_json(simulate)
     files["activation.json"] = dump_json(activation)
     files["arm.json"] = dump_json(arm)

@@ -10,7 +10,7 @@ import pytest
 from muscle_cli.cli import COMMANDS
 from conftest import ROOT, run_subprocess
 
-BUILT = {"check", "tetra", "place", "brush", "sculpt-resolve"}
+BUILT = {"check", "tetra", "place", "brush", "sculpt-resolve", "simulate", "wrap", "run"}
 
 
 def test_help_lists_every_subcommand(cli):

@@ -86,3 +86,26 @@ def test_constraint_for_another_muscle_is_skipped(tmp_path):
     (tmp_path / "c.json").write_text(json.dumps(c))
     bc = bind_constraints(read_constraints(tmp_path / "c.json"), _line_cage(), "biceps")
     assert len(bc.hard_nodes) == 0
+
+
+def test_sliding_nodes_are_at_rest_where_they_were_bound(tmp_path):
+    """Sliding nodes keep the normal distance they had at binding (d0): the bound state has zero
+    sliding energy and force, and moving a node along the surface costs nothing while moving it
+    along the normal does."""
+    plane = ObjMesh.from_triangles(np.array([[-1, -1, 0.1], [1, -1, 0.1], [1, 1, 0.1], [-1, 1, 0.1]]),
+                                   np.array([[0, 1, 2], [0, 2, 3]]))
+    write_surface(tmp_path / "plane.obj", plane)
+    c = {"version": 1, "constraints": [
+        {"name": "glide", "type": "sliding", "stiffness": 10, "surface": "plane.obj",
+         "select": {"near": {"mesh": "plane.obj", "distance": 0.011}}}]}
+    (tmp_path / "c.json").write_text(json.dumps(c))
+    X = _line_cage()
+    bc = bind_constraints(read_constraints(tmp_path / "c.json"), X, "line")
+    assert np.allclose(np.abs(bc.slide_offset), [0.01, 0.0, 0.01], atol=1e-15)
+    cp, nrm = sliding_frames(bc, X)
+    e, g, _ = sliding_terms(X[bc.slide_nodes], cp, nrm, bc.slide_k, bc.slide_offset)
+    assert e == 0.0 and np.all(g == 0.0)
+    e, _, _ = sliding_terms(X[bc.slide_nodes] + [0.05, 0, 0], cp, nrm, bc.slide_k, bc.slide_offset)
+    assert e == pytest.approx(0.0, abs=1e-18)
+    e, _, _ = sliding_terms(X[bc.slide_nodes] + [0, 0, 0.002], cp, nrm, bc.slide_k, bc.slide_offset)
+    assert e == pytest.approx(3 * 0.5 * 10 * 0.002**2, rel=1e-12)

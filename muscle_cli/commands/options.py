@@ -15,7 +15,7 @@ def _verbosity(ctx: click.Context, param: click.Parameter, value: int) -> int:
     store = ctx.ensure_object(dict)
     store[param.name] = value
     v = store.get("verbose", 0) - store.get("quiet", 0)
-    level = logging.WARNING if v < 0 else (logging.INFO if v == 0 else logging.DEBUG)
+    level = logging.WARNING if v < 0 else (logging.INFO if v == 0 else logging.DEBUG if v == 1 else 5)
     if v <= -2:
         level = logging.ERROR
     name = ctx.command_path

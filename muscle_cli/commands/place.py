@@ -19,6 +19,7 @@ import numpy as np
 
 from muscle_cli.commands.options import common, log, overwrite_opt, preview_opt, report_opt, units_opt
 from muscle_cli.errors import ComputeError, InputError
+from muscle_cli.fem.colliders import SDFCollider, SurfaceCollider
 
 MATERIALS = ("stvk", "corotational", "fixed_corotated", "neohookean")
 
@@ -26,33 +27,6 @@ MATERIALS = ("stvk", "corotational", "fixed_corotated", "neohookean")
 def default_cache_dir() -> Path:
     base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
     return Path(base) / "muscle_cli" / "sdf"
-
-
-class SDFCollider:
-    """A static bone: grid SDF, trilinear value and gradient."""
-
-    def __init__(self, sdf):
-        self.sdf = sdf
-        lo = np.asarray(sdf.origin, dtype=float)
-        self.bounds = (lo, lo + sdf.voxel * (np.asarray(sdf.shape) - 1))
-
-    def phi_grad(self, P):
-        return self.sdf.value_grad(P)
-
-
-class SurfaceCollider:
-    """Another muscle's render surface, rigid during placement: BVH signed distance.
-    ``max_dist`` prunes the search: farther points get phi = +-inf (and gradient 0)."""
-
-    bounded = True
-
-    def __init__(self, bvh, V):
-        self.bvh = bvh
-        self.bounds = (V.min(axis=0), V.max(axis=0))
-
-    def phi_grad(self, P, max_dist=np.inf):
-        phi, grad, _, _ = self.bvh.signed_distance(P, max_dist=max_dist)
-        return phi, grad
 
 
 def render_of(cage):

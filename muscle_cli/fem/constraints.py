@@ -35,7 +35,8 @@ class BoundConstraints:
 
     hard_nodes (h,) int64 sorted; hard_start (h,3) m their positions at t = 0.
     soft_nodes (s,) int64; soft_k (s,) N/m; soft_start (s,3) m.
-    slide_nodes (l,) int64; slide_k (l,) N/m; slide_surface (l,) int index into ``surfaces``.
+    slide_nodes (l,) int64; slide_k (l,) N/m; slide_surface (l,) int index into ``surfaces``;
+    slide_offset (l,) m signed normal distance to the surface at binding.
     """
 
     n: int
@@ -48,6 +49,7 @@ class BoundConstraints:
     slide_k: np.ndarray
     slide_surface: np.ndarray
     surfaces: list[TriangleMesh] = field(default_factory=list)
+    slide_offset: np.ndarray = field(default_factory=lambda: np.zeros(0))
     hard_groups: list[Group] = field(default_factory=list)
     soft_groups: list[Group] = field(default_factory=list)
     summary: list[dict] = field(default_factory=list)
@@ -85,10 +87,11 @@ class BoundConstraints:
 
 
 def bind_constraints(cs: ConstraintSet | None, points: np.ndarray, cage_name: str, units: str = "m",
-                     mesh_cache: dict | None = None) -> BoundConstraints:
+                     mesh_cache: dict | None = None, ties: bool = False) -> BoundConstraints:
     """Select each constraint's nodes on ``points`` (n,3) m (the cage at t = 0) and build the
     solver arrays. `InputError` for a selector that picks nothing or a node claimed by two
-    hard constraints."""
+    hard constraints. Constraints tied to another muscle (``"to"``) are left to
+    `muscle_cli.fem.coupling` when ``ties`` (a solve with both muscles), else an `InputError`."""
     n = len(points)
     if cs is None:
         return BoundConstraints.empty(n)
@@ -97,6 +100,11 @@ def bind_constraints(cs: ConstraintSet | None, points: np.ndarray, cage_name: st
     hard, soft, slide = [], [], []
     summary = []
     for ci, c in enumerate(cs.for_muscle(cage_name)):
+        if c.to is not None:
+            if not ties:
+                raise InputError(f"{cs.path}: {c.where} ({c.name!r}) ties {cage_name!r} to muscle {c.to!r}, which needs both "
+                                 "muscles in one solve (muscle simulate); expected no \"to\" here")
+            continue
         idx = select_nodes(c, points, cage_name, str(cs.path), cache, cs.units)
         summary.append({"name": c.name, "type": c.type, "nodes": int(len(idx)), "moving": bool(c.keys)})
         if c.type == "hard":
@@ -144,10 +152,14 @@ def bind_constraints(cs: ConstraintSet | None, points: np.ndarray, cage_name: st
             surf_index[key] = len(surfaces)
             surfaces.append(TriangleMesh(m.vertices, m.triangles))
         ls.append(np.full(int((~is_hard[idx]).sum()), surf_index[key], dtype=np.int64))
-    return BoundConstraints(
+    bc = BoundConstraints(
         n=n, hard_nodes=hn, hard_start=points[hn].copy(), soft_nodes=sn, soft_k=sk, soft_start=points[sn].copy(),
         slide_nodes=ln, slide_k=lk, slide_surface=np.concatenate(ls) if ls else np.zeros(0, dtype=np.int64),
         surfaces=surfaces, hard_groups=hg, soft_groups=sg, summary=summary)
+    if len(ln):
+        c0, n0 = sliding_frames(bc, points)
+        bc.slide_offset = np.einsum("ij,ij->i", points[ln] - c0, n0)
+    return bc
 
 
 # --- soft and sliding energies (per-node 3x3 blocks) ----------------------------------------
@@ -172,9 +184,10 @@ def sliding_frames(bc: BoundConstraints, x: np.ndarray) -> tuple[np.ndarray, np.
     return c, nrm
 
 
-def sliding_terms(x_nodes: np.ndarray, c: np.ndarray, nrm: np.ndarray, k: np.ndarray):
-    """Normal-only springs ``k/2 ((x - c).n)^2``. Inputs (l,3) m, (l,3) m, (l,3) unit, (l,) N/m ->
-    energy J, gradient (l,3) N, Hessian blocks (l,3,3) N/m (c and n held fixed)."""
-    g = np.einsum("ij,ij->i", x_nodes - c, nrm)
+def sliding_terms(x_nodes: np.ndarray, c: np.ndarray, nrm: np.ndarray, k: np.ndarray, offset=0.0):
+    """Normal-only springs ``k/2 ((x - c).n - d0)^2``. Inputs (l,3) m, (l,3) m, (l,3) unit, (l,)
+    N/m, ``offset`` d0 (l,) m or scalar -> energy J, gradient (l,3) N, Hessian blocks (l,3,3) N/m
+    (c and n held fixed)."""
+    g = np.einsum("ij,ij->i", x_nodes - c, nrm) - offset
     e = 0.5 * float(np.sum(k * g * g))
     return e, (k * g)[:, None] * nrm, k[:, None, None] * np.einsum("ij,ik->ijk", nrm, nrm)

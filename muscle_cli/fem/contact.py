@@ -10,8 +10,9 @@ beta; ``n_n`` the normal at the step's start), so the spring's dampened force is
 implicitly. The paper applies the spring to the closest
 cage node; spreading it by the barycentric weights is the consistent generalisation.
 
-A collider is anything with ``phi_grad(P) -> (phi (k,), grad (k,3))``: a grid SDF for static
-bones, a BVH of another muscle's surface for dynamic ones.
+A collider is anything with ``phi_grad(P) -> (phi (k,), grad (k,3))``: a grid SDF for bones
+(static or keyed), a BVH of another muscle's surface (rigid in placement, deforming with the
+solve in simulation); see `muscle_cli.fem.colliders`.
 """
 
 from __future__ import annotations
@@ -48,7 +49,8 @@ class ContactTerm:
         self.cand: list[np.ndarray] = [np.zeros(0, dtype=np.int64) for _ in self.colliders]
         self.n_fixed: list[np.ndarray] = [np.zeros((0, 3)) for _ in self.colliders]
         self.p_start = None
-        self.p_ref = None          # render vertex positions when the candidates were last built
+        self.p_ref = None          # per collider: render vertex positions when its candidates were last built
+        self.snap = None           # per collider: its state then (moving colliders)
         self.refreshes = 0
         self.active_count = 0
 
@@ -58,32 +60,49 @@ class ContactTerm:
             return np.einsum("kj,kjd->kd", self.w, x[self.nodes])
         return np.einsum("kj,kjd->kd", self.w[idx], x[self.nodes[idx]])
 
-    def begin_step(self, x_n: np.ndarray, h: float) -> None:
-        """Candidate vertices per collider: those within offset + margin when the candidate set
-        was last built; it is rebuilt once any vertex has moved half a margin since then (phi
-        is 1-Lipschitz, so a non-candidate is still more than offset + margin/2 away, and the
-        other half margin covers the motion within the step; the solver's steps move far less
-        than the default 5 offsets + 1 mm). Contact normals of the candidates at x_n."""
+    def begin_step(self, x_n: np.ndarray, h: float, t1: float | None = None) -> None:
+        """Candidate vertices per collider: those within offset + margin when its candidate set
+        was last built; it is rebuilt once the vertices and the collider together have moved
+        half a margin since then (phi is 1-Lipschitz, so a non-candidate is still more than
+        offset + margin/2 away, and the other half margin covers the motion within the step; the
+        solver's steps move far less than the default 5 offsets + 1 mm). Moving colliders (a
+        keyed bone, another muscle of the same solve) take their state for the step first
+        (``begin_step(x_n, t1)``) and bound their own motion (``moved_since(snapshot)``, m).
+        Contact normals of the candidates at x_n."""
         p = self.points(x_n)
         self.p_start = p
         self.h = float(h)
-        moved = np.inf if self.p_ref is None else float(np.sqrt(np.max(np.einsum("ij,ij->i", p - self.p_ref, p - self.p_ref))))
+        for col in self.colliders:
+            if hasattr(col, "begin_step"):
+                col.begin_step(x_n, t1)
         r = self.delta + self.margin
-        if moved > 0.5 * self.margin:
-            for ci, col in enumerate(self.colliders):
-                pre = np.arange(len(p))
-                box = getattr(col, "bounds", None)
-                if box is not None:  # cheap broad phase: only vertices near the collider's box
-                    lo, hi = box
-                    pre = np.flatnonzero(np.all((p >= lo - r) & (p <= hi + r), axis=1))
-                if not len(pre):
-                    phi = np.zeros(0)
-                elif getattr(col, "bounded", False):  # a BVH prunes everything farther than r
-                    phi, _ = col.phi_grad(p[pre], max_dist=r)
-                else:
-                    phi, _ = col.phi_grad(p[pre])
-                self.cand[ci] = pre[phi < r]
-            self.p_ref = p
+        if self.p_ref is None:
+            self.p_ref = [None] * len(self.colliders)
+            self.snap = [None] * len(self.colliders)
+        for ci, col in enumerate(self.colliders):
+            ref = self.p_ref[ci]
+            if ref is None:
+                moved = np.inf
+            else:
+                moved = float(np.sqrt(np.max(np.einsum("ij,ij->i", p - ref, p - ref)))) if len(p) else 0.0
+                if hasattr(col, "moved_since"):
+                    moved += col.moved_since(self.snap[ci])
+            if moved <= 0.5 * self.margin:
+                continue
+            pre = np.arange(len(p))
+            box = getattr(col, "bounds", None)
+            if box is not None:  # cheap broad phase: only vertices near the collider's box
+                lo, hi = box
+                pre = np.flatnonzero(np.all((p >= lo - r) & (p <= hi + r), axis=1))
+            if not len(pre):
+                phi = np.zeros(0)
+            elif getattr(col, "bounded", False):  # a BVH prunes everything farther than r
+                phi, _ = col.phi_grad(p[pre], max_dist=r)
+            else:
+                phi, _ = col.phi_grad(p[pre])
+            self.cand[ci] = pre[phi < r]
+            self.p_ref[ci] = p
+            self.snap[ci] = col.snapshot() if hasattr(col, "snapshot") else None
             self.refreshes += 1
         for ci, col in enumerate(self.colliders):
             idx = self.cand[ci]

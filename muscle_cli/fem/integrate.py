@@ -26,6 +26,7 @@ non-finite state is fatal (`SolverError`), an unconverged one is reported.
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from dataclasses import dataclass, field
@@ -55,6 +56,9 @@ def count_inverted(x, tets):
     return c
 
 
+log = logging.getLogger("muscle_cli")
+TRACE = 5   # `-vv`: one line per Newton iteration
+
 # Below this many elements numba's thread pool costs more than it saves (measured: ~3 ms of
 # overhead per parallel call against ~20 us of work for 144 tets); see benchmarks/RESULTS.md.
 PARALLEL_MIN_ELEMENTS = 4000
@@ -82,7 +86,8 @@ class ElementGroup:
 class Term(Protocol):
     """An extra energy term on node positions (soft/sliding constraints, contact).
 
-    ``begin_step(x_n, h)`` (optional) is called once at the start of each (sub)step.
+    ``begin_step(x_n, h, t1)`` (optional) is called once at the start of each (sub)step from
+    ``x_n`` to time ``t1`` (moving colliders take their pose at ``t1`` there).
     ``begin_iteration(x, t)`` refreshes whatever is held fixed within one Newton iteration
     (closest points, active contact sets). ``energy(x)`` (J) must be consistent with what
     ``add`` differentiates. ``add(x, grad, node_blocks, tet_blocks)`` adds its gradient into
@@ -146,13 +151,17 @@ class Solver:
     density : (m,) float64 kg/m^3 or float.
     hard_nodes : (h,) int64, nodes driven by ``hard_targets(t) -> (h, 3)``.
     terms : extra energy terms (soft, sliding, contact).
+    couplings : (k, 4) int64, optional: node quadruples that are not elements but that terms
+        couple (a node tied to a triangle of another body, `muscle_cli.fem.coupling`); they join
+        the sparsity pattern, and a term addresses coupling j as "tet" ``m + j`` in the blocks it
+        returns from ``add``.
     f_ext : (n, 3) float64 N, constant external nodal forces (gravity is added from options).
     x0, v0 : (n, 3) initial positions (default rest) and velocities (default 0).
     """
 
     def __init__(self, X, tets, groups: list[ElementGroup], density, opts: SolverOptions,
                  hard_nodes=None, hard_targets: Callable[[float], np.ndarray] | None = None,
-                 terms: list | None = None, f_ext=None, x0=None, v0=None, t0: float = 0.0):
+                 terms: list | None = None, f_ext=None, x0=None, v0=None, t0: float = 0.0, couplings=None):
         from muscle_cli.fem.materials import consistent_mass_elements, lumped_mass, rest_state
 
         self.X = np.ascontiguousarray(X, dtype=np.float64)
@@ -185,8 +194,14 @@ class Solver:
         self.hard_targets = hard_targets
         fixed_nodes = np.union1d(hard, unused)
         fixed_dofs = (3 * fixed_nodes[:, None] + np.arange(3)).ravel()
-        self.full = A.build_pattern(self.tets, self.n)
-        self.red = A.build_pattern(self.tets, self.n, fixed_dofs)
+        cpl = np.zeros((0, 4), dtype=np.int64) if couplings is None else np.asarray(couplings, dtype=np.int64).reshape(-1, 4)
+        pattern_elems = np.concatenate([self.tets, cpl]) if len(cpl) else self.tets
+        self.full = A.build_pattern(pattern_elems, self.n)
+        self.red = A.build_pattern(pattern_elems, self.n, fixed_dofs)
+        # the elements' own rows of the scatter maps (couplings follow them)
+        self._full_scatter_el = self.full.scatter[:self.m]
+        self._red_scatter_el = self.red.scatter[:self.m]
+        self._full_dof_el = self.full.dof_map[:self.m]
         self.free = self.red.free                # full DOF ids of the unknowns
         self.nf = len(self.free)
         self.node_map = self._node_block_map(self.red)
@@ -233,7 +248,7 @@ class Solver:
         node block appears in the scatter map of each tet that contains the node."""
         nm = np.full((pat.n_nodes, 3, 3), -1, dtype=np.int64)
         for a in range(4):
-            nm[self.tets[:, a]] = pat.scatter[:, 3 * a:3 * a + 3, 3 * a:3 * a + 3]
+            nm[self.tets[:, a]] = pat.scatter[:self.m, 3 * a:3 * a + 3, 3 * a:3 * a + 3]
         return nm
 
     def _activation(self, g: ElementGroup, t: float) -> np.ndarray | float:
@@ -268,7 +283,7 @@ class Solver:
 
     def _elastic_grad_full(self) -> np.ndarray:
         g = np.zeros(3 * self.n)
-        A.scatter_vector(self.full.dof_map, self._grad_e, g)
+        A.scatter_vector(self._full_dof_el, self._grad_e, g)
         return g.reshape(-1, 3)
 
     # -- energy of the step ------------------------------------------------------------------
@@ -315,7 +330,7 @@ class Solver:
     def _assemble(self, H, nb, tet_blocks, ctx, first: bool):
         """Reduced Newton matrix data into H: elastic K(x) (+ lagged damping, mass, blocks)."""
         t0 = time.perf_counter()
-        A.fill_csr(self.red.scatter, self._hess_e, H)
+        A.fill_csr(self._red_scatter_el, self._hess_e, H)
         if first:
             self._Kn_red[:] = H
         h = ctx["h"]
@@ -352,12 +367,12 @@ class Solver:
         ctx = {"h": h, "t1": t1, "x_n": x_n, "x_tilde": x_n + h * v_n}
         for term in self.terms:
             if hasattr(term, "begin_step"):
-                term.begin_step(x_n, h)
+                term.begin_step(x_n, h, t1)
             term.begin_iteration(x_n, t1)
         # linearised step from x_n with the hard DOFs' motion prescribed
         self._elements(x_n, t1, True, self.project)
         t0 = time.perf_counter()
-        A.fill_csr(self.full.scatter, self._hess_e, self._Kn_full)
+        A.fill_csr(self._full_scatter_el, self._hess_e, self._Kn_full)
         ctx["Kn"] = A.to_csr(self.full, self._Kn_full)
         self.phase["assembly"] += time.perf_counter() - t0
         g, nb, tb = self._gradient_and_blocks(x_n, ctx)
@@ -445,6 +460,9 @@ class Solver:
             iters += 1
             step_norm = s * float(np.max(np.abs(d)))
             converged = step_norm < o.tol * scale
+            if log.isEnabledFor(TRACE):
+                log.log(TRACE, "  t=%.6g s iteration %d: residual %.3e N, step %.3e m (tol %.3e m), line search %g, E %.9e J",
+                        t1, iters, resid, step_norm, o.tol * scale, s, E)
         return x, dict(iterations=iters, converged=converged, step_norm=step_norm / self.L, residual=resid,
                        energy=E, cuts=cuts, ctx=ctx)
 

@@ -31,8 +31,17 @@ class SoftTerm:
 
 
 class SlidingTerm:
-    """Normal-only springs ``k/2 ((x - c) . n)^2`` to the closest point ``c`` (normal ``n``) of
-    the sliding surface, refreshed at the start of every Newton iteration."""
+    """Normal-only springs ``k/2 ((x - c) . n - d0)^2`` to the closest point ``c`` (normal ``n``)
+    of the sliding surface, taken at the start of every step and held for the step; ``d0`` the
+    node's normal distance when bound.
+
+    Refreshing them every Newton iteration (as REFERENCES suggests) makes the energy a different
+    function at each iteration: a node near a ridge of the (piecewise flat) surface switches
+    closest triangle and normal back and forth, and Newton never meets the tolerance (on the
+    sample arm's brachialis gliding on the humerus: 80 iterations, 8 substeps, unconverged, for
+    every step). Held per step, each step minimises one smooth energy; the planes follow the
+    surface from step to step, and a node's tangential motion within a step is far below the
+    triangle size."""
 
     name = "sliding"
 
@@ -40,16 +49,22 @@ class SlidingTerm:
         self.bc = bc
         self.c = np.zeros((len(bc.slide_nodes), 3))
         self.nrm = np.zeros((len(bc.slide_nodes), 3))
+        self._ready = False
+
+    def begin_step(self, x_n: np.ndarray, h: float, t1: float | None = None) -> None:
+        self.c, self.nrm = sliding_frames(self.bc, x_n)
+        self._ready = True
 
     def begin_iteration(self, x: np.ndarray, t: float) -> None:
-        self.c, self.nrm = sliding_frames(self.bc, x)
+        if not self._ready:
+            self.begin_step(x, 0.0)
 
     def energy(self, x: np.ndarray) -> float:
-        g = np.einsum("ij,ij->i", x[self.bc.slide_nodes] - self.c, self.nrm)
+        g = np.einsum("ij,ij->i", x[self.bc.slide_nodes] - self.c, self.nrm) - self.bc.slide_offset
         return 0.5 * float(np.sum(self.bc.slide_k * g * g))
 
     def add(self, x, grad, node_blocks):
-        e, g, H = sliding_terms(x[self.bc.slide_nodes], self.c, self.nrm, self.bc.slide_k)
+        e, g, H = sliding_terms(x[self.bc.slide_nodes], self.c, self.nrm, self.bc.slide_k, self.bc.slide_offset)
         np.add.at(grad, self.bc.slide_nodes, g)
         np.add.at(node_blocks, self.bc.slide_nodes, H)
         return e, []

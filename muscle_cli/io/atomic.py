@@ -135,3 +135,67 @@ class Outputs:
     def __exit__(self, exc_type, exc, tb) -> None:
         if exc_type is not None:
             self.discard()
+
+
+class OutputDir:
+    """An output folder written as a whole: files go to a hidden temporary folder next to it,
+    which replaces the folder at `commit` (a previous folder is moved aside first and removed
+    after), so a failed run leaves the previous results, or nothing, but never a half-written
+    folder. The folder may not hold an input (``--overwrite`` would delete it)."""
+
+    def __init__(self, path: str | os.PathLike, *, overwrite: bool, inputs: Iterable[str | os.PathLike] = (),
+                 option: str = "--output"):
+        p = Path(path)
+        if p.exists() and not p.is_dir():
+            raise InputError(f"{option} {p}: is a file; expected a folder for the frames")
+        if p.exists() and not overwrite:
+            raise InputError(f"{option} {p}: folder exists; pass --overwrite to replace it")
+        root = p.resolve()
+        for inp in inputs:
+            q = Path(inp).resolve()
+            if q == root or root in q.parents:
+                raise InputError(f"{option} {p}: holds the input {inp}; choose another output folder")
+        self.path = p
+        self.tmp: Path | None = None
+
+    def __enter__(self) -> "OutputDir":
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.tmp = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.tmp-", dir=self.path.parent))
+        return self
+
+    def file(self, rel: str | os.PathLike) -> Path:
+        """The temporary location of ``rel`` (a path inside the folder); parents are made."""
+        q = self.tmp / rel
+        q.parent.mkdir(parents=True, exist_ok=True)
+        return q
+
+    def inside(self, path: str | os.PathLike | None) -> Path | None:
+        """``path`` relative to the folder if it lies inside it, else None."""
+        if path is None:
+            return None
+        root, q = self.path.resolve(), Path(path).resolve()
+        return q.relative_to(root) if root in q.parents else None
+
+    def commit(self) -> None:
+        import shutil
+
+        mode = 0o777 & ~_umask()
+        for d, _, files in os.walk(self.tmp):
+            os.chmod(d, mode)
+            for f in files:
+                os.chmod(os.path.join(d, f), 0o666 & ~_umask())
+        old = None
+        if self.path.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.old-", dir=self.path.parent))
+            os.replace(self.path, old / self.path.name)
+        os.replace(self.tmp, self.path)
+        self.tmp = None
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        import shutil
+
+        if self.tmp is not None:
+            shutil.rmtree(self.tmp, ignore_errors=True)
+            self.tmp = None

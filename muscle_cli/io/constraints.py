@@ -22,6 +22,13 @@ constraint applies to (the cage file's stem), for scenes with several muscles. `
 then z: Maya's default ``xyz`` rotate order) or ``quat`` [w, x, y, z]; translation interpolated
 linearly and rotation by slerp between keys, the first key held before it and the last after it;
 no keys means fixed. Paths resolve relative to the file.
+
+Moving bones (simulation): a top-level ``"bones": {"forearm": {"pivot": [...], "keys": [...]}}``
+keys a bone (named by its mesh file's stem) like a manipulator; a hard or soft constraint with
+``"bone": "forearm"`` follows it (its nodes move rigidly with the bone, e.g. a tendon insertion).
+Fascia between muscles: a soft or sliding constraint with ``"to": "brachialis"`` ties its nodes
+to that muscle's surface (soft: the rest offset to the closest point is kept; sliding: only along
+the surface normal), both muscles moving in one solve.
 """
 
 from __future__ import annotations
@@ -89,6 +96,8 @@ class Constraint:
     keys: list[Key] = field(default_factory=list)
     stiffness: float = 0.0
     surface: Path | None = None
+    bone: str | None = None       # follows this keyed bone (its pivot and keys)
+    to: str | None = None         # soft/sliding tie to this other muscle's surface
 
     @property
     def moving(self) -> bool:
@@ -96,10 +105,22 @@ class Constraint:
 
 
 @dataclass
+class BoneMotion:
+    """A bone moving rigidly: ``keys`` about ``pivot`` (3,) m, like a manipulator. ``name`` is
+    the bone mesh's file stem (``--bone forearm.obj`` is ``forearm``)."""
+
+    name: str
+    pivot: np.ndarray
+    keys: list[Key]
+    where: str
+
+
+@dataclass
 class ConstraintSet:
     path: Path
     constraints: list[Constraint]
     units: str = "m"
+    bones: dict[str, BoneMotion] = field(default_factory=dict)
 
     def for_muscle(self, name: str) -> list[Constraint]:
         """The constraints that apply to the cage named ``name`` (those without ``muscle`` too)."""
@@ -247,17 +268,25 @@ def _keys(doc: Doc, v, where: str, scale: float) -> list[Key]:
 def parse_constraints(data, path: str | Path) -> ConstraintSet:
     """Validate a parsed constraints document; `InputError` naming the JSON path on failure."""
     doc = Doc(path)
-    doc.obj(data, "", required=("version", "constraints"), optional=("units", "comment"))
+    doc.obj(data, "", required=("version", "constraints"), optional=("units", "comment", "bones"))
     check_version(doc, data)
     units = doc.string(data.get("units", "m"), "units", choices=tuple(UNITS))
     scale = UNITS[units]
+    bones: dict[str, BoneMotion] = {}
+    if "bones" in data:
+        doc.obj(data["bones"], "bones", optional=tuple(data["bones"]) if isinstance(data["bones"], dict) else ())
+        for bname, b in data["bones"].items():
+            w = f"bones.{bname}"
+            doc.obj(b, w, required=("keys",), optional=("pivot", "comment"))
+            piv = doc.vector(b["pivot"], f"{w}.pivot") * scale if "pivot" in b else np.zeros(3)
+            bones[bname] = BoneMotion(bname, piv, _keys(doc, b["keys"], f"{w}.keys", scale), w)
     items = doc.list(data["constraints"], "constraints")
     out: list[Constraint] = []
     names: set[str] = set()
     for i, c in enumerate(items):
         w = f"constraints[{i}]"
         doc.obj(c, w, required=("type", "select"),
-                optional=("name", "muscle", "pivot", "keys", "stiffness", "surface", "comment"))
+                optional=("name", "muscle", "pivot", "keys", "stiffness", "surface", "bone", "to", "comment"))
         name = doc.string(c["name"], f"{w}.name") if "name" in c else w
         if name in names:
             raise doc.fail(f"{w}.name", f"duplicate constraint name {name!r}")
@@ -271,6 +300,27 @@ def parse_constraints(data, path: str | Path) -> ConstraintSet:
             con.pivot = doc.vector(c["pivot"], f"{w}.pivot") * scale
         if "keys" in c:
             con.keys = _keys(doc, c["keys"], f"{w}.keys", scale)
+        if "bone" in c:
+            con.bone = doc.string(c["bone"], f"{w}.bone")
+            if ctype == "sliding":
+                raise doc.fail(f"{w}.bone", "a sliding constraint cannot follow a bone (hard and soft ones can)")
+            for k in ("keys", "pivot"):
+                if k in c:
+                    raise doc.fail(f"{w}.{k}", f"a constraint that follows bone {con.bone!r} takes its pivot and keys from "
+                                   "the bone; expected no " + k)
+            if con.bone not in bones:
+                known = ", ".join(repr(b) for b in bones) or "none"
+                raise doc.fail(f"{w}.bone", f"bone {con.bone!r} has no motion in the file's \"bones\" (known: {known})")
+            con.keys, con.pivot = bones[con.bone].keys, bones[con.bone].pivot
+        if "to" in c:
+            con.to = doc.string(c["to"], f"{w}.to")
+            if ctype == "hard":
+                raise doc.fail(f"{w}.to", "only soft and sliding constraints tie to another muscle's surface")
+            for k in ("keys", "pivot", "bone"):
+                if k in c:
+                    raise doc.fail(f"{w}.{k}", f"a constraint tied to muscle {con.to!r} follows that muscle; expected no {k}")
+            if con.muscle is not None and con.to == con.muscle:
+                raise doc.fail(f"{w}.to", f"ties muscle {con.muscle!r} to itself; expected another muscle's name")
         if ctype == "hard":
             for k in ("stiffness", "surface"):
                 if k in c:
@@ -279,14 +329,18 @@ def parse_constraints(data, path: str | Path) -> ConstraintSet:
             if "stiffness" not in c:
                 raise doc.fail(f"{w}.stiffness", f"missing required key (a {ctype} constraint needs a stiffness in N/m)")
             con.stiffness = doc.number(c["stiffness"], f"{w}.stiffness", min=0, strict_min=True)
-        if ctype == "sliding":
+        if ctype == "sliding" and con.to is None:
             if "surface" not in c:
-                raise doc.fail(f"{w}.surface", "missing required key (a sliding constraint slides on a surface mesh)")
+                raise doc.fail(f"{w}.surface", "missing required key (a sliding constraint slides on a surface mesh, "
+                               "or on another muscle given by \"to\")")
             con.surface = doc.file(c["surface"], f"{w}.surface")
+        elif ctype == "sliding" and "surface" in c:
+            raise doc.fail(f"{w}.surface", f"a sliding constraint slides on one surface: this one is tied to muscle "
+                           f"{con.to!r} by \"to\"; expected no surface")
         elif "surface" in c:
             raise doc.fail(f"{w}.surface", f"only sliding constraints take a surface, this one is {ctype}")
         out.append(con)
-    return ConstraintSet(Path(path), out, units)
+    return ConstraintSet(Path(path), out, units, bones)
 
 
 def read_constraints(path: str | Path) -> ConstraintSet:

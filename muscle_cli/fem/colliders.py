@@ -1,0 +1,142 @@
+"""Colliders for `muscle_cli.fem.contact.ContactTerm`: signed distance ``phi`` (m, negative
+inside) and its gradient at query points.
+
+- `SDFCollider`: a bone as a grid SDF (built once, cached on disk); static, or moving rigidly by
+  6-DOF keys: queries are taken into the bone's rest frame (``x = R^T (x' - pivot - T) + pivot``)
+  and the gradient rotated back, so the grid is never rebuilt.
+- `SurfaceCollider`: another muscle's render surface held rigid (placement): BVH signed distance.
+- `DeformingSurfaceCollider`: another muscle of the same solve: its render surface follows the
+  solve's positions through its embedding, the BVH is refitted at the start of every step and
+  held there for the step (lagged, as REFERENCES "Contact" says: "refitted each step").
+
+Optional protocol used by the contact term: ``begin_step(x_n, t1)`` (take the state for the
+step), ``snapshot()`` and ``moved_since(snapshot) -> m`` (an upper bound of how far any collider
+point moved since the snapshot, for the candidate-set cache), ``bounds`` ((3,), (3,)) m and
+``bounded`` (``phi_grad`` accepts ``max_dist``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from muscle_cli.io.constraints import apply_pose, manipulator_pose
+
+
+class SDFCollider:
+    """A bone's grid SDF (`muscle_cli.geometry.sdf.GridSDF`), optionally keyed.
+
+    keys : list of `muscle_cli.io.constraints.Key` (empty: static); pivot (3,) m.
+    """
+
+    def __init__(self, sdf, keys=None, pivot=None):
+        self.sdf = sdf
+        lo = np.asarray(sdf.origin, dtype=float)
+        self.rest_bounds = (lo, lo + sdf.voxel * (np.asarray(sdf.shape) - 1))
+        self.keys = list(keys or [])
+        self.pivot = np.zeros(3) if pivot is None else np.asarray(pivot, dtype=float)
+        c = np.array([[a, b, d] for a in (0, 1) for b in (0, 1) for d in (0, 1)], dtype=float)
+        self._corners = self.rest_bounds[0] + c * (self.rest_bounds[1] - self.rest_bounds[0])
+        self.R = np.eye(3)
+        self.T = np.zeros(3)
+        self.bounds = self.rest_bounds
+
+    @property
+    def moving(self) -> bool:
+        return bool(self.keys)
+
+    def set_time(self, t: float) -> None:
+        """Take the pose at time ``t`` s (no-op for a static bone)."""
+        if not self.keys:
+            return
+        self.R, self.T = manipulator_pose(self.keys, t)
+        C = self.posed(self._corners)
+        self.bounds = (C.min(axis=0), C.max(axis=0))
+
+    def posed(self, X: np.ndarray) -> np.ndarray:
+        """(k,3) m: rest-frame points X (k,3) m at the current pose."""
+        return apply_pose(X, self.pivot, self.R, self.T) if self.keys else X
+
+    def begin_step(self, x_n, t1) -> None:
+        if t1 is not None:
+            self.set_time(t1)
+
+    def snapshot(self):
+        return (self.R.copy(), self.T.copy())
+
+    def moved_since(self, snap) -> float:
+        """Upper bound (m) of any bone point's motion since ``snap``: the displacement of a rigid
+        motion is convex in the point, so its maximum over the bone is at most the maximum over
+        the corners of the rest grid box that contains it."""
+        if not self.keys or snap is None:
+            return 0.0
+        R0, T0 = snap
+        a = apply_pose(self._corners, self.pivot, R0, T0)
+        b = self.posed(self._corners)
+        return float(np.sqrt(np.max(np.sum((a - b) ** 2, axis=1))))
+
+    def phi_grad(self, P):
+        """phi (k,) m and grad (k,3) at world points P (k,3) m."""
+        if not self.keys:
+            return self.sdf.value_grad(P)
+        P = np.asarray(P, dtype=np.float64).reshape(-1, 3)
+        local = (P - self.pivot - self.T) @ self.R + self.pivot      # R^T (P - pivot - T) + pivot
+        phi, g = self.sdf.value_grad(local)
+        return phi, g @ self.R.T
+
+
+class SurfaceCollider:
+    """Another muscle's render surface, rigid: BVH signed distance. ``max_dist`` prunes the
+    search: farther points get phi = +-inf (and gradient 0)."""
+
+    bounded = True
+
+    def __init__(self, bvh, V):
+        self.bvh = bvh
+        self.bounds = (V.min(axis=0), V.max(axis=0))
+
+    def phi_grad(self, P, max_dist=np.inf):
+        phi, grad, _, _ = self.bvh.signed_distance(P, max_dist=max_dist)
+        return phi, grad
+
+
+class DeformingSurfaceCollider:
+    """Another body of the same solve: its render surface, triangles ``T`` (f,3) int64 over
+    render vertices embedded in the combined cage (``nodes`` (k,4) int64 combined node ids,
+    ``weights`` (k,4) float64). Refitted to the positions at the start of each step."""
+
+    bounded = True
+
+    def __init__(self, nodes, weights, T, x0):
+        from muscle_cli.geometry.bvh import BVH
+
+        self.nodes = np.ascontiguousarray(nodes, dtype=np.int64)
+        self.w = np.ascontiguousarray(weights, dtype=np.float64)
+        self.V = self.surface(x0)
+        self.bvh = BVH.build(self.V, np.ascontiguousarray(T, dtype=np.int64))
+        self.bounds = (self.V.min(axis=0), self.V.max(axis=0))
+        self.refits = 0
+
+    def surface(self, x) -> np.ndarray:
+        """(k,3) m: the render vertices at combined cage positions x (n,3) m."""
+        return np.einsum("kj,kjd->kd", self.w, x[self.nodes])
+
+    def begin_step(self, x_n, t1) -> None:
+        V = self.surface(x_n)
+        if not np.array_equal(V, self.V):
+            self.V = V
+            self.bvh.refit(V)
+            self.bounds = (V.min(axis=0), V.max(axis=0))
+            self.refits += 1
+
+    def snapshot(self):
+        return self.V.copy()
+
+    def moved_since(self, snap) -> float:
+        if snap is None:
+            return 0.0
+        d = self.V - snap
+        return float(np.sqrt(np.max(np.einsum("ij,ij->i", d, d)))) if len(d) else 0.0
+
+    def phi_grad(self, P, max_dist=np.inf):
+        phi, grad, _, _ = self.bvh.signed_distance(P, max_dist=max_dist)
+        return phi, grad
