@@ -92,6 +92,7 @@ class Scene:
     couplings: np.ndarray         # (k,4)
     bound: list                   # per body: shifted BoundConstraints
     components: list = field(default_factory=list)
+    attached_vertices: dict = field(default_factory=dict)   # per body: render vertices left out of bone contact
 
 
 def _shift(bc, off: int):
@@ -163,14 +164,25 @@ def build_scene(bodies: list[Body], bones: list[BoneBody], cs, *, units: str, of
     if bones:
         components.append("sdf")
     contacts = []
+    attached = np.zeros(len(X), dtype=bool)
+    attached[hard_nodes] = True
+    n_attached = {}
     for i, b in enumerate(bodies):
         cols = [bb.collider for bb in bones]
         names = [bb.name for bb in bones]
+        # attachments: render vertices in a tet with a hard node do not collide with bones
+        # (an origin or insertion sits on, or in, the bone it is attached to; pushing it off
+        # would only fight the hard constraint), but still with the other muscles
+        att = attached[tets[b.etet + b.tet_off]].any(axis=1)
+        n_attached[b.name] = int(att.sum())
+        exclude = [att] * len(bones)
         if surfaces:
             cols += [s for j, s in enumerate(surfaces) if j != i]
             names += [o.name for j, o in enumerate(bodies) if j != i]
+            exclude += [None] * (len(bodies) - 1)
         if cols:
-            ct = ContactTerm(tets, b.etet + b.tet_off, b.ew, cols, offset, stiffness, damping=damping, h=dt, names=names)
+            ct = ContactTerm(tets, b.etet + b.tet_off, b.ew, cols, offset, stiffness, damping=damping, h=dt, names=names,
+                             exclude=exclude)
             ct.name = f"contact:{b.name}"
             contacts.append(ct)
             terms.append(ct)
@@ -178,7 +190,8 @@ def build_scene(bodies: list[Body], bones: list[BoneBody], cs, *, units: str, of
             contacts.append(None)
     if any(c is not None for c in contacts):
         components.append("contact")
-    return Scene(bodies, bones, X, tets, hard_nodes, hard_targets, terms, contacts, ties, couplings, bound, components)
+    return Scene(bodies, bones, X, tets, hard_nodes, hard_targets, terms, contacts, ties, couplings, bound, components,
+                 n_attached)
 
 
 def element_groups(scene: Scene, *, youngs, tendon_youngs, poisson, sigma_max):

@@ -149,3 +149,15 @@ def test_place_refuses_ties_to_another_muscle(tmp_path):
     with pytest.raises(InputError, match="needs both muscles in one solve"):
         bind_constraints(read_constraints(p), np.zeros((4, 3)), "biceps")
     assert len(bind_constraints(read_constraints(p), np.zeros((4, 3)), "biceps", ties=True).soft_nodes) == 0
+
+
+def test_closest_points_ignore_vertices_no_triangle_uses():
+    """A surface given with extra vertices (a cage's inner nodes with its boundary faces): the
+    closest point is still on a triangle, for every query point."""
+    from muscle_cli.geometry.closest import TriangleMesh
+
+    V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0.2, 0.2, 5.0]], dtype=float)  # vertex 3 unused
+    tm = TriangleMesh(V, np.array([[0, 1, 2]]))
+    P = np.array([[0.2, 0.2, 4.9], [0.1, 0.1, -1.0]])
+    q, d, tri = tm.closest(P)
+    assert len(q) == 2 and np.allclose(q, [[0.2, 0.2, 0], [0.1, 0.1, 0]]) and np.allclose(d, [4.9, 1.0])

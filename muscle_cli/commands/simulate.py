@@ -431,6 +431,7 @@ def command(cages, cage_names, constraints_path, activations, output, materials,
                                          "activation": b.activation.source} for b in bodies],
                             "bones": [{"name": bb.name, "mesh": str(bb.path), "moving": bb.motion is not None} for bb in bone_bodies],
                             "hard_nodes": int(len(scene.hard_nodes)),
+                            "attachment_vertices_without_bone_contact": scene.attached_vertices,
                             "constraints": [dict(s, muscle=b.name) for b, bc in zip(bodies, scene.bound) for s in bc.summary],
                             "fascia": scene.ties.summary if scene.ties is not None else [], "sdf": sdf_info}
             rep["options"] = {"youngs_pa": youngs, "tendon_youngs_pa": tendon_youngs, "sigma_max_pa": sigma_max,

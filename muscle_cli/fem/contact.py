@@ -34,7 +34,7 @@ class ContactTerm:
     node_blocks = False   # its Hessian lives in tet blocks only
 
     def __init__(self, tets, embed_tet, embed_weights, colliders, offset: float, stiffness: float,
-                 damping: float = 0.0, h: float = 0.01, margin: float | None = None, names=None):
+                 damping: float = 0.0, h: float = 0.01, margin: float | None = None, names=None, exclude=None):
         self.tets = np.ascontiguousarray(tets, dtype=np.int64)
         self.etet = np.ascontiguousarray(embed_tet, dtype=np.int64)
         self.w = np.ascontiguousarray(embed_weights, dtype=np.float64)
@@ -46,6 +46,11 @@ class ContactTerm:
         self.c = float(damping)
         self.h = float(h)
         self.margin = 5.0 * self.delta + 1e-3 if margin is None else float(margin)
+        # render vertices that never collide with a collider (e.g. at attachments to bones: a
+        # tendon glued to the bone it inserts on must not be pushed off it)
+        ex = exclude if isinstance(exclude, (list, tuple)) else [exclude] * len(self.colliders)
+        everyone = np.arange(len(self.etet))
+        self.eligible = [everyone if e is None else np.flatnonzero(~np.asarray(e, dtype=bool)) for e in ex]
         self.cand: list[np.ndarray] = [np.zeros(0, dtype=np.int64) for _ in self.colliders]
         self.n_fixed: list[np.ndarray] = [np.zeros((0, 3)) for _ in self.colliders]
         self.p_start = None
@@ -89,11 +94,11 @@ class ContactTerm:
                     moved += col.moved_since(self.snap[ci])
             if moved <= 0.5 * self.margin:
                 continue
-            pre = np.arange(len(p))
+            pre = self.eligible[ci]
             box = getattr(col, "bounds", None)
             if box is not None:  # cheap broad phase: only vertices near the collider's box
                 lo, hi = box
-                pre = np.flatnonzero(np.all((p >= lo - r) & (p <= hi + r), axis=1))
+                pre = pre[np.all((p[pre] >= lo - r) & (p[pre] <= hi + r), axis=1)]
             if not len(pre):
                 phi = np.zeros(0)
             elif getattr(col, "bounded", False):  # a BVH prunes everything farther than r

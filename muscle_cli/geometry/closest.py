@@ -25,7 +25,10 @@ class TriangleMesh:
         self.A, self.B, self.C = A, B, C
         cen = (A + B + C) / 3.0
         self.r = float(np.sqrt(max(np.einsum("ij,ij->i", X - cen, X - cen).max() for X in (A, B, C))))
-        self.vtree = cKDTree(self.V)
+        # only vertices that some triangle uses bound the distance (a cage's inner nodes, or
+        # any unreferenced vertex, would give a bound below the true distance and an empty
+        # candidate set)
+        self.vtree = cKDTree(self.V[np.unique(self.T)])
         self.ctree = cKDTree(cen)
         n = np.cross(B - A, C - A)
         self.face_normal = n / np.linalg.norm(n, axis=1, keepdims=True)
