@@ -23,9 +23,11 @@ test: setup
 test-all: setup
 	$(BIN)/python -m pytest -q -m ''
 
-# The sample workflow on the procedural arm; runs the steps that exist so far.
+# The sample arm workflow (pipelines/arm.yaml) into build/arm/; a second run skips every step.
 demo: setup
-	bash pipelines/demo.sh build/arm
+	$(BIN)/muscle run pipelines/arm.yaml
+	@echo "Previews: build/arm/*.png (one per stage) and build/arm/simulate.png (the contraction);"
+	@echo "report page: build/arm/index.html (opens from disk in any browser)"
 
 bench: setup
 	$(BIN)/python -m pip install --quiet -e '.[test,bench]'

@@ -210,30 +210,25 @@ def test_validate_ok_and_check_validates_specs_the_same_way(cli, work):
     assert a.err.split("error: ", 1)[1] == b.err.split("error: ", 1)[1]
 
 
-def test_arm_yaml_mirrors_demo_sh(cli, monkeypatch):
-    """pipelines/arm.yaml is the demo's steps exactly (as --dry-run shows them)."""
+def test_arm_yaml_is_the_papers_workflow(cli, monkeypatch):
+    """pipelines/arm.yaml (make demo) runs the paper's story in order, as --dry-run shows it:
+    tetra both, place the brachialis then the biceps, sculpt, resolve, wrap, simulate both."""
     monkeypatch.chdir(ROOT)
     r = cli("run", "pipelines/arm.yaml", "--dry-run")
     assert r.code == 0, r.err
     cmds = [ln for ln in r.out.splitlines() if ln.startswith("muscle ")]
+    assert [c.split()[1] for c in cmds] == ["check", "tetra", "tetra", "place", "place", "brush", "sculpt-resolve",
+                                            "wrap", "simulate"]
     o = "build/arm"
-    assert cmds == [
-        f"muscle check sample_data/humerus.obj sample_data/forearm.obj sample_data/biceps.obj sample_data/brachialis.obj "
-        f"sample_data/place_biceps.json sample_data/simulate_arm.json sample_data/activation.json > {o}/check.txt",
-        *[f"muscle tetra sample_data/{m}.obj -o {o}/{m}.vtu --target-tets 2000 --report {o}/{m}_tetra.json "
-          f"--preview {o}/{m}_tetra.png --overwrite" for m in ("biceps", "brachialis")],
-        f"muscle place {o}/biceps.vtu -o {o}/biceps_placed.vtu --constraints sample_data/place_biceps.json "
-        f"--bone sample_data/humerus.obj --muscle {o}/brachialis.vtu --render-out {o}/biceps_placed.obj "
-        f"--report {o}/place.json --preview {o}/place.png --overwrite",
-        f"muscle brush {o}/biceps_placed.obj -o {o}/biceps_sculpt.obj --center 0.0,0.022,-0.215 --radius 0.025 "
-        f"--amount -0.006 --direction 0,1,0 --overwrite",
-        f"muscle sculpt-resolve {o}/biceps_placed.obj {o}/biceps_sculpt.obj -o {o}/biceps_resolved.obj "
-        f"--collider {o}/brachialis.render.obj --collider sample_data/humerus.obj --offset 0.001 "
-        f"--report {o}/resolve.json --overwrite",
-    ]
-    demo = (ROOT / "pipelines" / "demo.sh").read_text()
-    for flag in ("--target-tets 2000", "--center 0.0,0.022,-0.215", "--offset 0.001", '--collider "$out/brachialis.render.obj"'):
-        assert flag in demo  # the demo still says what the spec says
+    assert f"muscle place {o}/biceps.vtu -o {o}/biceps_placed.vtu" in cmds[4]
+    assert f"--muscle {o}/brachialis_placed.vtu" in cmds[4]
+    assert f"--collider {o}/brachialis_placed.obj --collider sample_data/humerus.obj --offset 0.001" in cmds[6]
+    assert cmds[7].startswith(f"muscle wrap {o}/biceps_placed.vtu -o {o}/biceps_rest.vtu --from {o}/biceps_placed.obj "
+                              f"--to {o}/biceps_resolved.obj")
+    assert cmds[8].startswith(f"muscle simulate {o}/biceps_rest.vtu {o}/brachialis_placed.vtu -o {o}/sim")
+    for flag in ("--name biceps --name brachialis", "--bone sample_data/humerus.obj --bone sample_data/forearm.obj",
+                 f"--usd {o}/arm.usdc"):
+        assert flag in cmds[8]
 
 
 def test_values_mappings_lists_flags_and_quoting(cli, work):
@@ -475,3 +470,52 @@ def test_a_new_subcommand_is_usable_in_specs_at_once(cli, work, monkeypatch):
         assert "muscle fake cube.obj -o f.txt --scale 2 --overwrite" in r.out
     finally:
         spec_mod.command_info.cache_clear()
+
+
+def test_index_page_links_previews_and_outputs_by_relative_paths(cli, work, tmp_path):
+    """A spec's `index` page: every step with its status, the figures of its report, its preview
+    embedded and its outputs linked, all relative (the page opens from disk, no server), no
+    scripts and no network references."""
+    import re
+
+    pytest.importorskip("pyvista")
+    spec = write_spec(work / "ix.yaml", """version: 1
+description: tiny pipeline
+index: out/index.html
+steps:
+  - run: tetra
+    tag: cage
+    in: cube.obj
+    out: out/cube.vtu
+    target-tets: 100
+    report: out/tetra.json
+    preview: out/tetra.png
+  - run: brush
+    tag: b
+    in: ${cage.render}
+    out: out/b.obj
+    center: 0.5,0.5,1.0
+    radius: 0.5
+    amount: 0.05
+""")
+    r = cli("run", spec.name, "-q")
+    assert r.code == 0, r.err
+    page = (work / "out" / "index.html").read_text()
+    assert "<h1>tiny pipeline</h1>" in page
+    assert "step 1 'cage' (tetra)" in page and "step 2 'b' (brush)" in page
+    assert '<img src="tetra.png"' in page and '<a href="cube.vtu">cube.vtu</a>' in page
+    assert re.search(r"<th>tets</th><td>\d+</td>", page)
+    assert "<script" not in page and "http://" not in page and "https://" not in page
+    for ref in re.findall(r'(?:src|href)="([^"#]+)"', page):
+        assert (work / "out" / ref).exists(), ref
+    # a second run skips both steps and rewrites the page saying so
+    r = cli("run", spec.name, "-q")
+    assert r.code == 0
+    assert (work / "out" / "index.html").read_text().count(">skipped</p>") == 2
+
+
+def test_index_must_be_an_html_page(cli, work):
+    spec = write_spec(work / "bad.yaml", "version: 1\nindex: out/report.txt\nsteps:\n  - run: brush\n    in: cube.obj\n"
+                      "    out: out/b.obj\n    center: 0,0,0\n    radius: 1\n    amount: 0.1\n")
+    r = cli("run", spec.name, "--validate")
+    assert r.code == 2 and "bad.yaml:2:" in r.err and "index: expected the path of an .html page" in r.err

@@ -14,7 +14,7 @@ from muscle_cli.geometry.brush import brush
 from muscle_cli.io.cage import Cage, boundary_faces, read_cage, render_sidecar, write_cage
 from muscle_cli.io.obj import ObjMesh, read_obj
 
-# the sample sculpt of pipelines/demo.sh, step 4
+# the sample sculpt of pipelines/arm.yaml (step "sculpt")
 CENTER, RADIUS, AMOUNT, DIRECTION = [0.0, 0.022, -0.215], 0.025, -0.006, [0.0, 1.0, 0.0]
 
 

@@ -68,6 +68,12 @@ def command(ctx, spec_path, validate, dry_run, overrides, jobs, force, keep_goin
     runner = Runner(spec, jobs=jobs, force=force, overwrite=overwrite, keep_going=keep_going, verbose=verbose,
                     quiet=quiet, console=err)
     results = runner.run()
+    if spec.index is not None:
+        from muscle_cli.report_page import write_index
+
+        write_index(spec.index, spec, results)
+        if quiet < 1:
+            click.echo(f"report page: {spec.index}", err=True)
     if quiet < 2:
         out = Console(file=sys.stdout, width=None if sys.stdout.isatty() else 160)
         out.print(summary_table(results, runner.total_s))

@@ -21,7 +21,8 @@ A spec (DESIGN §4)::
         quasistatic: true                   # a flag: true adds it, false leaves it out
 
 Reserved keys come first: top level ``version`` (1), ``vars``, ``steps`` (and optionally
-``cache``, the manifest path, and ``description``); in a step ``run``, ``tag``, ``in``, ``out``
+``cache``, the manifest path, ``description``, and ``index``, an HTML report page the runner
+writes after the steps: each step's preview, key figures and output links); in a step ``run``, ``tag``, ``in``, ``out``
 and ``stdout`` (the step's standard output goes to this file, as ``> FILE`` in a shell; for
 ``check``). Every other step key is one of the command's own long options, spelled exactly as on
 the CLI (``target-tets``, not ``target_tets``), checked against the real click command, so a new
@@ -67,7 +68,7 @@ import yaml
 from muscle_cli.errors import InputError
 
 SPEC_VERSIONS = (1,)
-TOP_KEYS = ("version", "vars", "steps", "cache", "description")
+TOP_KEYS = ("version", "vars", "steps", "cache", "description", "index")
 STEP_KEYS = ("run", "tag", "in", "out", "stdout")
 # Options the runner owns: verbosity is the runner's, and it passes --overwrite for its own outputs.
 RUNNER_OWNED = {"help", "verbose", "quiet", "overwrite", "version"}
@@ -313,6 +314,7 @@ class Spec:
     order: list[int]                  # step indices in dependency order (file order among equals)
     cache: Path | None                # the runner's manifest; None when no step writes a file
     description: str = ""
+    index: Path | None = None         # a static HTML report page written after the run
 
     def step(self, index: int) -> Step:
         return self.steps[index - 1]
@@ -650,7 +652,15 @@ def load_spec(path: str | Path, overrides: tuple[str, ...] | list[str] = (), *, 
         dirs = [os.path.dirname(norm(v)) for st in steps for v in st.outputs.values()]
         if dirs:
             cache = Path(os.path.relpath(os.path.commonpath(dirs))) / f".muscle-run-{p.stem}.json"
-    return Spec(p, version, vars_, steps, order, cache, desc)
+    index = None
+    if "index" in data:
+        ix = _substitute(data["index"], lambda r, w: _lookup_var(ctx, None, "index", r, vars_), "index")
+        if not isinstance(ix, str) or not ix.lower().endswith((".html", ".htm")):
+            raise ctx.fail(data.key_lines["index"], f"index: expected the path of an .html page, got {ix!r}")
+        if any(norm(ix) == norm(v) for st in steps for v in st.outputs.values()):
+            raise ctx.fail(data.key_lines["index"], f"index: {ix} is also a step's output")
+        index = Path(ix)
+    return Spec(p, version, vars_, steps, order, cache, desc, index)
 
 
 def _lookup_var(ctx: _Ctx, st: Step | None, key: str, ref: str, vars_: dict) -> Any:

@@ -48,6 +48,10 @@ def main(argv: list[str] | None = None) -> int:
             print("make golden: refusing to write golden outputs made with --set; use --check", file=sys.stderr)
             return 2
         written = g.save_golden(out)
+        from preview_image import GOLDEN_PNG, render  # the cached preview of tests/test_preview_image.py
+
+        render(GOLDEN_PNG)
+        written.append(GOLDEN_PNG)
         total = sum(p.stat().st_size for p in written)
         for p in written:
             print(f"wrote {p.relative_to(g.ROOT)} ({p.stat().st_size / 1024:.0f} KB)")
