@@ -54,7 +54,11 @@ class ContactTerm:
         self.cand: list[np.ndarray] = [np.zeros(0, dtype=np.int64) for _ in self.colliders]
         self.n_fixed: list[np.ndarray] = [np.zeros((0, 3)) for _ in self.colliders]
         self.p_start = None
-        self.p_ref = None          # per collider: render vertex positions when its candidates were last built
+        self.p_ref = None          # per collider: embedding nodes' positions when its candidates were last built
+        self.started = False
+        self.emb_nodes = np.unique(self.nodes)
+        # bound of a render vertex's motion per unit of node motion (> 1 for extrapolated ones)
+        self.w_abs = float(np.abs(self.w).sum(axis=1).max()) if len(self.w) else 0.0
         self.snap = None           # per collider: its state then (moving colliders)
         self.refreshes = 0
         self.active_count = 0
@@ -70,12 +74,12 @@ class ContactTerm:
         was last built; it is rebuilt once the vertices and the collider together have moved
         half a margin since then (phi is 1-Lipschitz, so a non-candidate is still more than
         offset + margin/2 away, and the other half margin covers the motion within the step; the
-        solver's steps move far less than the default 5 offsets + 1 mm). Moving colliders (a
-        keyed bone, another muscle of the same solve) take their state for the step first
-        (``begin_step(x_n, t1)``) and bound their own motion (``moved_since(snapshot)``, m).
-        Contact normals of the candidates at x_n."""
-        p = self.points(x_n)
-        self.p_start = p
+        solver's steps move far less than the default 5 offsets + 1 mm). The vertices' motion is
+        bounded without computing them: ``|dp| <= sum_j |w_j| max_j |dx_j|`` over the cage nodes
+        that carry them. Moving colliders (a keyed bone, another muscle of the same solve) take
+        their state for the step first (``begin_step(x_n, t1)``) and bound their own motion
+        (``moved_since(snapshot)``, m). With damping, the contact normals of the candidates at
+        x_n (held for the step)."""
         self.h = float(h)
         for col in self.colliders:
             if hasattr(col, "begin_step"):
@@ -83,17 +87,30 @@ class ContactTerm:
         r = self.delta + self.margin
         if self.p_ref is None:
             self.p_ref = [None] * len(self.colliders)
+            self.p_vert = [None] * len(self.colliders)
             self.snap = [None] * len(self.colliders)
+        p = None
+        xe = x_n[self.emb_nodes]
         for ci, col in enumerate(self.colliders):
             ref = self.p_ref[ci]
             if ref is None:
                 moved = np.inf
             else:
-                moved = float(np.sqrt(np.max(np.einsum("ij,ij->i", p - ref, p - ref)))) if len(p) else 0.0
+                d = xe - ref
+                moved = self.w_abs * float(np.sqrt(np.max(np.einsum("ij,ij->i", d, d)))) if len(d) else 0.0
                 if hasattr(col, "moved_since"):
                     moved += col.moved_since(self.snap[ci])
             if moved <= 0.5 * self.margin:
                 continue
+            if p is None:
+                p = self.points(x_n)
+            if ref is not None:  # the bound says maybe: measure the vertices' motion exactly
+                d = p - self.p_vert[ci]
+                exact = float(np.sqrt(np.max(np.einsum("ij,ij->i", d, d)))) if len(d) else 0.0
+                if hasattr(col, "moved_since"):
+                    exact += col.moved_since(self.snap[ci])
+                if exact <= 0.5 * self.margin:
+                    continue
             pre = self.eligible[ci]
             box = getattr(col, "bounds", None)
             if box is not None:  # cheap broad phase: only vertices near the collider's box
@@ -106,19 +123,23 @@ class ContactTerm:
             else:
                 phi, _ = col.phi_grad(p[pre])
             self.cand[ci] = pre[phi < r]
-            self.p_ref[ci] = p
+            self.p_ref[ci] = xe
+            self.p_vert[ci] = p
             self.snap[ci] = col.snapshot() if hasattr(col, "snapshot") else None
             self.refreshes += 1
-        for ci, col in enumerate(self.colliders):
-            idx = self.cand[ci]
-            self.n_fixed[ci] = col.phi_grad(p[idx])[1] if len(idx) else np.zeros((0, 3))
+        self.started = True
+        if self.c:  # the damping's normals and start positions (unused without damping)
+            self.p_start = self.points(x_n) if p is None else p
+            for ci, col in enumerate(self.colliders):
+                idx = self.cand[ci]
+                self.n_fixed[ci] = col.phi_grad(self.p_start[idx])[1] if len(idx) else np.zeros((0, 3))
 
     def begin_iteration(self, x: np.ndarray, t: float) -> None:
         """Nothing changes within a step: the candidates and the damping normals are fixed at
         its start, so the contact energy is one fixed function per step and Newton converges on
         it (per-iteration normals made the energy move under the line search and stalled
         convergence on the sample arm: 35 of 75 steps unconverged against 0)."""
-        if self.p_start is None:
+        if not self.started:
             self.begin_step(x, self.h)
 
     def _per_collider(self, x):
