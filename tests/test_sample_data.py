@@ -28,7 +28,7 @@ MUSCLES = ("biceps", "brachialis")
 # file stem -> the closed shells (OBJ objects) it holds
 SHELLS = {"humerus": ("humerus",), "forearm": ("radius", "ulna"),
           "biceps": ("biceps",), "brachialis": ("brachialis",)}
-GENERATED = ("humerus.obj", "forearm.obj", "biceps.obj", "brachialis.obj", "place_biceps.json",
+GENERATED = ("humerus.obj", "forearm.obj", "biceps.obj", "brachialis.obj", "place_biceps.json", "place_brachialis.json",
              "simulate_arm.json", "activation.json", "arm.json")
 
 
@@ -420,7 +420,7 @@ def placed_biceps(objs):
     return p + np.array(k["translate"]) + (objs["biceps"].v - p) @ euler_xyz(k["rotate"]).T
 
 
-@pytest.mark.parametrize("fname", ["place_biceps.json", "simulate_arm.json"])
+@pytest.mark.parametrize("fname", ["place_biceps.json", "place_brachialis.json", "simulate_arm.json"])
 def test_constraint_selectors(objs, fname):
     doc = json.loads((DATA / fname).read_text())
     assert doc["version"] == 1

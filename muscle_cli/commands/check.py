@@ -78,6 +78,9 @@ def check_json(path: Path, cage_path: str | None, units: str) -> list[str]:
 
         cs = parse_constraints(data, path)
         lines = [f"{path}: constraints OK ({len(cs.constraints)}, units {cs.units})"]
+        for b in cs.bones.values():
+            lines.append(f"  bone {b.name}: keyed, {len(b.keys)} keys to t={b.keys[-1].time:g} s about "
+                         f"{[round(float(v), 6) for v in b.pivot]}")
         cage = None
         if cage_path:
             from muscle_cli.io.meshes import read_cage_file
@@ -86,6 +89,10 @@ def check_json(path: Path, cage_path: str | None, units: str) -> list[str]:
         cache: dict = {}
         for c in cs.constraints:
             extra = f", {len(c.keys)} keys to t={c.keys[-1].time:g} s" if c.keys else ""
+            if c.bone is not None:
+                extra = f", follows bone {c.bone}"
+            if c.to is not None:
+                extra += f", tied to muscle {c.to}"
             if c.type != "hard":
                 extra += f", stiffness {c.stiffness:g} N/m"
             if c.surface is not None:
