@@ -304,3 +304,69 @@ def wrap_preview(path: str | Path, x0: np.ndarray, x1: np.ndarray, T: np.ndarray
         p.camera.parallel_scale = 0.2 * length
     p.screenshot(str(path), return_img=False)
     p.close()
+
+
+def study_plot(path: str | Path, points: list, *, orders: list = (), title: str = "", time_label: str = "time (s)",
+               error_label: str = "RMS position error / bbox diagonal") -> None:
+    """PNG at ``path`` (matplotlib Agg): error against run time, log-log, for the settings of a
+    `muscle study`. ``points``: (label, time s, error, on the Pareto front) per setting that ran
+    (errors <= 0 are left out: a log axis cannot show them); the front is drawn as a red staircase
+    with every point on it labelled, the dominated points grey (labelled too when there are at
+    most 16). ``orders``: (label, dt (k,) s, error (k,), observed order or None, log-log slope or
+    None) per group of settings that differ only in dt; when given, a second panel shows error
+    against dt with a slope-1 guide."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    pts = [(lab, t, e, f) for lab, t, e, f in points if t is not None and e is not None and t > 0 and e > 0]
+    fig, axes = plt.subplots(1, 2 if orders else 1, figsize=(14 if orders else 8.5, 6.2), squeeze=False)
+    ax = axes[0][0]
+    dom = [p for p in pts if not p[3]]
+    front = sorted([p for p in pts if p[3]], key=lambda p: p[1])
+    if dom:
+        ax.scatter([p[1] for p in dom], [p[2] for p in dom], s=30, color="#9a9a9a", label="dominated", zorder=2)
+    if front:
+        xs, ys = [p[1] for p in front], [p[2] for p in front]
+        ax.step(xs, ys, where="post", color="#c0392b", lw=1.2, alpha=0.7, zorder=1)
+        ax.scatter(xs, ys, s=55, color="#c0392b", edgecolor="black", linewidth=0.6, label="Pareto front", zorder=3)
+    for lab, t, e, f in pts:
+        if f or len(pts) <= 16:
+            ax.annotate(lab, (t, e), xytext=(5, 4), textcoords="offset points", fontsize=7.5,
+                        color="black" if f else "#6a6a6a", fontweight="bold" if f else "normal")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel(time_label)
+    ax.set_ylabel(error_label)
+    ax.grid(True, which="both", alpha=0.25)
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title("error against run time", fontsize=10)
+    if orders:
+        ax2 = axes[0][1]
+        allx, ally = [], []
+        for lab, dt, err, p, slope in orders:
+            dt, err = np.asarray(dt, float), np.asarray(err, float)
+            k = (dt > 0) & (err > 0)
+            o = np.argsort(dt[k])
+            txt = lab if p is None else f"{lab}: order {p:.2f} (slope {slope:.2f})"
+            ax2.plot(dt[k][o], err[k][o], "o-", ms=5, label=txt)
+            allx += list(dt[k])
+            ally += list(err[k])
+        if allx:
+            x0, x1 = min(allx), max(allx)
+            gx = np.array([x0, x1])
+            gy = np.exp(np.mean(np.log(ally))) * gx / np.exp(np.mean(np.log(allx)))
+            ax2.plot(gx, gy, "k--", lw=1, alpha=0.6, label="slope 1 (first order)")
+        ax2.set_xscale("log")
+        ax2.set_yscale("log")
+        ax2.set_xlabel("dt (s)")
+        ax2.set_ylabel(error_label)
+        ax2.grid(True, which="both", alpha=0.25)
+        ax2.legend(loc="best", fontsize=8)
+        ax2.set_title("error against time step", fontsize=10)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(str(path), dpi=110, format="png", metadata={"Software": None})
+    plt.close(fig)

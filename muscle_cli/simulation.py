@@ -228,10 +228,14 @@ def element_fields(x, X, tets, group, t):
         stretch = np.full(len(T), np.nan)
     _, P, _ = K.material_point(F, group.mat_id, group.params, group.fibre, act, want_hessian=False)
     J = np.linalg.det(F)
-    sig = np.einsum("kij,klj->kil", P, F) / J[:, None, None]
+    # Cauchy stress P F^T / J; an exactly flat element (J = 0) has none: reported as 0, never NaN
+    Jsafe = np.where(J != 0.0, J, 1.0)
+    sig = np.einsum("kij,klj->kil", P, F) / Jsafe[:, None, None]
+    sig[J == 0.0] = 0.0
     s = 0.5 * (sig + np.transpose(sig, (0, 2, 1)))
     dev = s - np.trace(s, axis1=1, axis2=2)[:, None, None] / 3.0 * np.eye(3)
     vm = np.sqrt(1.5 * np.einsum("kij,kij->k", dev, dev))
+    vm[~np.isfinite(vm)] = 0.0   # an element whose stress overflowed (a blown-up state) is flagged by inverted_tets
     return act, stretch, vm
 
 

@@ -116,6 +116,9 @@ def tet_volume(x, tets) -> float:
 @click.option("--name", "muscle_name", default=None,
               help="This muscle's name for the constraints' \"muscle\" keys (default: the cage file's stem).")
 @click.option("--fail-on-nonconvergence", is_flag=True, help="Exit 1 if any step did not converge.")
+@click.option("--error-estimate", is_flag=True,
+              help="Also estimate each step's local error by step doubling (two half steps from the same state; "
+                   "2-3x the solve time): step_doubling_error per step in the report.")
 @units_opt
 @overwrite_opt
 @report_opt
@@ -123,8 +126,8 @@ def tet_volume(x, tets) -> float:
 @common
 def command(cage_path, constraints_path, output, render_out, bones, muscles, material, youngs, poisson, density, dt,
             duration, steps, settle, newton, tol, damping_stiffness, damping_mass, mass, quasistatic, collision_offset,
-            contact_stiffness, contact_damping, voxel, sdf_cache, muscle_name, fail_on_nonconvergence, units, overwrite,
-            report_path, preview_path):
+            contact_stiffness, contact_damping, voxel, sdf_cache, muscle_name, fail_on_nonconvergence, error_estimate, units,
+            overwrite, report_path, preview_path):
     """Place a muscle cage: manipulators drive its hard nodes, it deforms elastically and is
     pushed out of bones and other muscles.
 
@@ -231,6 +234,7 @@ def command(cage_path, constraints_path, output, render_out, bones, muscles, mat
         terms.append(contact)
         rep.component("contact")
     params = element_params(cage.n_tets, material, youngs, poisson)
+    rep.component(f"fem:{material}")
     opts = SolverOptions(dt=dt, newton=newton, tol=tol, damping_stiffness=damping_stiffness,
                          damping_mass=damping_mass, mass=mass, quasistatic=quasistatic)
     solver = Solver(X, cage.tets, [ElementGroup(0, cage.n_tets, material_id(material), params)], density, opts,
@@ -245,13 +249,13 @@ def command(cage_path, constraints_path, output, render_out, bones, muscles, mat
     t_run = time.perf_counter()
     try:
         for i in range(steps):
-            st = solver.step()
+            st = solver.step(estimate=error_estimate)
             stats.append(st)
             if log.isEnabledFor(10):
                 log.debug("step %d t=%.3f s: %d its, converged %s, active contacts %d", i + 1, st.time,
                           st.iterations, st.converged, contact.active_count if contact else 0)
-    except SolverError as e:
-        raise ComputeError(f"{cage_path}: {e}") from None
+    except SolverError as e:  # the step's number, then the solver's time and measure
+        raise ComputeError(f"{cage_path}: step {len(stats) + 1} of {steps}: {e}") from None
     run_s = time.perf_counter() - t_run
     x = solver.x
     hard_err = float(np.max(np.abs(x[bc.hard_nodes] - bc.hard_targets(solver.t)))) if len(bc.hard_nodes) else 0.0
@@ -299,6 +303,10 @@ def command(cage_path, constraints_path, output, render_out, bones, muscles, mat
         rep["substeps"] = [s.substeps for s in stats]
         rep["step_error_indicator"] = [s.step_norm for s in stats]
         rep["max_residual"] = max((s.residual for s in stats if math.isfinite(s.residual)), default=None)
+        if error_estimate:  # step doubling, relative to the rest bounding-box diagonal (null: the half steps failed)
+            rep["step_doubling_error"] = [s.step_doubling for s in stats]
+            rep["max_step_doubling_error"] = max((s.step_doubling for s in stats if math.isfinite(s.step_doubling)),
+                                                 default=None)
         rep["converged"] = not unconverged
         rep["unconverged_steps"] = unconverged
         rep["energy"] = [s.elastic_energy + s.kinetic_energy for s in stats]
@@ -322,3 +330,6 @@ def command(cage_path, constraints_path, output, render_out, bones, muscles, mat
     if unconverged:
         log.warning("%d of %d steps did not converge (first: step %d); see the report's step_error_indicator",
                     len(unconverged), steps, unconverged[0])
+    if rep["inverted_tets"]:
+        log.warning("%d tets are inverted at the end (check the result: the material or the motion is too extreme "
+                    "for this cage; see the report)", rep["inverted_tets"])

@@ -109,6 +109,9 @@ def _check_positive(**kw):
 @click.option("--plot", "plot_path", type=click.Path(dir_okay=False), default=None,
               help="PNG plot of activation, volume change and fibre stretch against time.")
 @click.option("--fail-on-nonconvergence", is_flag=True, help="Exit 1 (writing nothing) if any step did not converge.")
+@click.option("--error-estimate", is_flag=True,
+              help="Also estimate each step's local error by step doubling (two half steps from the same state; "
+                   "2-3x the solve time): step_doubling_error per step in the report.")
 @units_opt
 @overwrite_opt
 @report_opt
@@ -117,7 +120,7 @@ def _check_positive(**kw):
 def command(cages, cage_names, constraints_path, activations, output, materials, youngs, tendon_youngs, sigma_max, poisson,
             density, dt, duration, fps, newton, tol, quasistatic, damping_stiffness, damping_mass, bones,
             collision_offset, contact_stiffness, contact_damping, muscle_collisions, voxel, sdf_cache, usd_path,
-            plot_path, fail_on_nonconvergence, units, overwrite, report_path, preview_path):
+            plot_path, fail_on_nonconvergence, error_estimate, units, overwrite, report_path, preview_path):
     """Simulate the contraction of one or more muscles in one solve.
 
     Each CAGE's current points are its rest shape (a placed or wrapped cage starts unstressed).
@@ -187,6 +190,14 @@ def command(cages, cage_names, constraints_path, activations, output, materials,
     for path, name in zip(cages, names):
         cage = read_cage_file(path, units)
         rep.input(f"cage:{name}", path)
+        from muscle_cli.io.cage import tet_signed_volumes
+
+        vol = tet_signed_volumes(cage.points, cage.tets)   # the current shape is simulate's rest shape
+        if not np.all(vol > 0):
+            bad = np.flatnonzero(~(vol > 0))
+            raise InputError(f"{path}: {len(bad)} of {len(vol)} tets have non-positive rest volume in the current "
+                             f"shape, which simulate takes as the rest shape (first is tet {int(bad[0])}, "
+                             f"{vol[bad[0]]:.3e} m^3); simulate the cage's rest shape, or re-place it")
         if mats[name] == "muscle" and cage.fibre is None:
             raise InputError(f"{path}: no fibre field (cell data 'fibre'), which the muscle material needs; run "
                              "muscle tetra on it, or pass --material " + f"{name}=stvk")
@@ -290,6 +301,8 @@ def command(cages, cage_names, constraints_path, activations, output, materials,
             rec.update(newton_iterations=st.iterations, converged=st.converged, substeps=st.substeps,
                        residual_n=st.residual, step_error_indicator=st.step_norm, energy_j=st.elastic_energy + st.kinetic_energy,
                        inverted_tets=st.inverted)
+            if error_estimate:
+                rec["step_doubling_error"] = st.step_doubling
         return rec, fields
 
     # run
@@ -301,15 +314,15 @@ def command(cages, cage_names, constraints_path, activations, output, materials,
     fset = set(frames)
     try:
         for i in range(1, steps + 1):
-            st = solver.step()
+            st = solver.step(estimate=error_estimate)
             stats.append(st)
             if log.isEnabledFor(10):
                 log.debug("step %d t=%.3f s: %d its, converged %s", i, st.time, st.iterations, st.converged)
             if i in fset:
                 rec, fl = frame_record(solver.x, solver.t, st)
                 snapshots.append((i, solver.t, solver.x.copy(), fl, rec))
-    except SolverError as e:
-        raise ComputeError(f"{', '.join(cages)}: {e}") from None
+    except SolverError as e:  # the step's number, then the solver's time and measure
+        raise ComputeError(f"{', '.join(cages)}: step {len(stats) + 1} of {steps}: {e}") from None
     run_s = time.perf_counter() - t_run
     unconverged = [i + 1 for i, s in enumerate(stats) if not s.converged]
     if unconverged and fail_on_nonconvergence:
@@ -450,6 +463,10 @@ def command(cages, cage_names, constraints_path, activations, output, materials,
             rep["substeps"] = [s.substeps for s in stats]
             rep["step_error_indicator"] = [s.step_norm for s in stats]
             rep["max_residual"] = max((s.residual for s in stats if math.isfinite(s.residual)), default=None)
+            if error_estimate:  # step doubling, relative to the rest bounding-box diagonal (null: the half steps failed)
+                rep["step_doubling_error"] = [s.step_doubling for s in stats]
+                rep["max_step_doubling_error"] = max((s.step_doubling for s in stats if math.isfinite(s.step_doubling)),
+                                                     default=None)
             rep["converged"] = not unconverged
             rep["unconverged_steps"] = unconverged
             rep["energy"] = [s.elastic_energy + s.kinetic_energy for s in stats]
@@ -487,6 +504,9 @@ def command(cages, cage_names, constraints_path, activations, output, materials,
     if unconverged:
         log.warning("%d of %d steps did not converge (first: step %d); see the report's step_error_indicator",
                     len(unconverged), steps, unconverged[0])
+    if rep["inverted_tets"]:
+        log.warning("%d tets are inverted at the end (check the result: the material or the motion is too extreme "
+                    "for this cage; see the report)", rep["inverted_tets"])
 
 
 def _sheet_frames(n: int, k: int = 6) -> list[int]:

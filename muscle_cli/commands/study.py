@@ -1,5 +1,113 @@
-"""`muscle study`: not built yet (issue #9); its help shows the planned usage."""
+"""`muscle study [simulate|place ARGS...] --sweep KEY=V1,V2,... -o STUDYDIR`: error against run time.
 
-from muscle_cli.commands.planned import planned
+The scene is a `simulate` or `place` command line written after ``study`` as it would be run
+(its own arguments and options, without its outputs), or a step of a pipeline spec (``--spec
+SPEC.yaml --step TAG``). The study's own options (``--sweep``, ``--reference``, ``--repeats``,
+``--time``, ``--surface``, ``--tetra-args``, ``-o``, ``--overwrite``, ``-v``/``-q``) may stand
+anywhere on the line; everything else belongs to the scene. Wiring only: the numerics and the
+runs are `muscle_cli.study`, the plot `muscle_cli.render.study_plot`.
+"""
 
-command = planned("study", "muscle study ... --sweep dt=0.04,0.02 --sweep newton=1,2,5", "Error against run time over solver settings.", 9)
+from __future__ import annotations
+
+import click
+
+from muscle_cli.commands.options import common, log, overwrite_opt
+from muscle_cli.errors import InputError
+
+
+@click.command(context_settings={"help_option_names": ["-h", "--help"], "ignore_unknown_options": True})
+@click.argument("scene", nargs=-1, type=click.UNPROCESSED, metavar="[simulate|place ARGS...]")
+@click.option("--sweep", "sweeps", multiple=True, metavar="KEY=V1,V2,...",
+              help="A scene option and its values (dt, newton, tol, material, damping_stiffness, ..., or target_tets to "
+                   "rebuild the cage); repeatable: the settings are every combination.")
+@click.option("--reference", default=None, metavar="KEY=V,...",
+              help="Override the reference setting (default: smallest dt / 4, newton 50, tol / 100, largest target_tets).")
+@click.option("--repeats", type=int, default=3, show_default=True, help="Runs per setting; the time is their median.")
+@click.option("--time", "time_measure", type=click.Choice(["wall", "solve"]), default="wall", show_default=True,
+              help="Time axis and Pareto front: the whole command's wall time, or its solver loop's (the report's solve_time_s).")
+@click.option("-o", "--output", required=True, type=click.Path(file_okay=False),
+              help="Study folder: study.csv, study.json, study.png.")
+@click.option("--surface", type=click.Path(dir_okay=False), default=None,
+              help="Source surface the cage is rebuilt from for a target_tets sweep (default: the cage's NAME.render.obj).")
+@click.option("--tetra-args", default="", metavar="'ARGS'",
+              help="Extra muscle tetra options for the rebuilt cages, one quoted string (e.g. '--enclose').")
+@click.option("--spec", "spec_path", type=click.Path(dir_okay=False), default=None,
+              help="Take the scene from a pipeline spec's step (with --step) instead of the command line.")
+@click.option("--step", "step_sel", default=None, help="The spec step's tag (or its number).")
+@overwrite_opt
+@common
+def command(scene, sweeps, reference, repeats, time_measure, output, surface, tetra_args, spec_path, step_sel, overwrite):
+    """Run one scene at several solver settings and a far finer reference; report for each the
+    run time and the error against the reference, and the Pareto front of the two.
+
+    Errors: RMS and max position error of the cage nodes (the render surface when the mesh is
+    swept) over all output times, relative to the muscle's bounding-box diagonal; volume error;
+    max penetration. Simulate scenes write frames at one --fps that every dt divides (picked by
+    the study unless given). For settings that differ only in dt the observed order of
+    convergence is fitted (Backward Euler: 1). A failed setting is recorded with its message.
+
+    \b
+    Examples:
+      muscle study simulate build/biceps.vtu --constraints sample_data/simulate_arm.json \\
+          --activation sample_data/activation.json --bone sample_data/humerus.obj \\
+          --bone sample_data/forearm.obj --duration 0.5 \\
+          --sweep dt=0.04,0.02,0.01 --sweep newton=1,2,5 -o build/study
+      muscle study place build/biceps.vtu --constraints sample_data/place_biceps.json \\
+          --sweep target_tets=400,1000 --sweep dt=0.02,0.01 -o build/place_study
+      muscle study --spec pipelines/arm.yaml --step placed --sweep newton=1,2,5 -o build/study
+    """
+    from muscle_cli.io.atomic import OutputDir
+    from muscle_cli.io.report import Report
+    from muscle_cli.study import csv_text, parse_scene, plan_study, run_study, scene_from_spec, table_text
+
+    if spec_path is not None or step_sel is not None:
+        if scene:
+            raise InputError(f"--spec: give the scene as a command line or as --spec SPEC --step TAG, not both "
+                             f"(got {' '.join(scene[:3])} ...)")
+        if spec_path is None or step_sel is None:
+            raise InputError("--spec and --step: give both (the spec file and the step's tag)")
+        sc = scene_from_spec(spec_path, step_sel)
+    else:
+        if not scene:
+            raise InputError("expected a scene: simulate or place followed by its arguments (e.g. muscle study simulate "
+                             "CAGE.vtu --constraints C.json --activation A.json --sweep dt=0.02,0.01 -o DIR), or "
+                             "--spec SPEC.yaml --step TAG")
+        sc = parse_scene(scene[0], list(scene[1:]))
+    store = click.get_current_context().ensure_object(dict)
+    loud = store.get("verbose", 0) - store.get("quiet", 0) > 0
+    plan = plan_study(sc, sweeps, reference, repeats=repeats, time_measure=time_measure, surface=surface,
+                      tetra_args=tetra_args, quiet_runs=not loud)
+    inputs = sc.files() + ([surface] if surface else []) + ([spec_path] if spec_path else [])
+    outdir = OutputDir(output, overwrite=overwrite, inputs=inputs)
+    rep = Report("study", (sc.given("units") or [["m"]])[-1][0])
+    for i, f in enumerate(dict.fromkeys(inputs)):
+        rep.input(f"scene:{i}", f)
+    n = len(plan.settings)
+    log.info("%d settings x %d repeats and the reference %s", n, repeats,
+             " ".join(f"{k}={t}" for k, (_, t) in plan.reference.items()))
+    result = run_study(plan)
+    for k, v in result.items():
+        rep[k] = v
+
+    from muscle_cli.render import study_plot
+
+    tkey = "wall_time_s" if time_measure == "wall" else "solve_time_s"
+    points = [(r["label"], r.get(tkey), r.get("rms_error"), r.get("pareto", False))
+              for r in result["settings"] if r["status"] == "ok"]
+    orders = [(o["label"], o["dt_s"], o["rms_error"], o["order"], o["loglog_slope"]) for o in result["observed_order"]]
+    basis = "cage nodes" if result["error_basis"] == "nodes" else "render surface"
+    title = (f"muscle study {sc.command} {' '.join(sc.positionals)}: {n} settings, reference "
+             f"{result['reference']['label']}; error over {len(result['output_times_s'])} output times ({basis})")
+    with outdir:
+        outdir.file("study.csv").write_text(csv_text(result))
+        rep.output(f"{output}/study.csv")
+        rep.output(f"{output}/study.json")
+        rep.output(f"{output}/study.png")
+        study_plot(outdir.file("study.png"), points, orders=orders, title=title,
+                   time_label=f"{'wall' if time_measure == 'wall' else 'solver'} time per run (s), median of {repeats}")
+        rep.component("plot")
+        outdir.file("study.json").write_text(rep.to_text())
+        outdir.commit()
+    click.echo(table_text(result))
+    click.echo(f"{output}: study.csv, study.json, study.png")

@@ -138,6 +138,7 @@ class StepStats:
     substeps: int
     line_search_cuts: int
     phases: dict = field(default_factory=dict)
+    step_doubling: float = float("nan")  # with step(estimate=True): max node |x(dt) - x(2 x dt/2)| / L
 
 
 class Solver:
@@ -403,7 +404,8 @@ class Solver:
         cuts = 0
         if o.newton == 1:
             if not np.all(np.isfinite(x)):
-                raise _StepFailed("non-finite positions")
+                bad = int(np.sum(~np.all(np.isfinite(x), axis=1)))
+                raise _StepFailed(f"non-finite positions ({bad} of {self.n} nodes)")
             E = self._energy(x, ctx) if self.line_search else float("nan")
             return x, dict(iterations=1, converged=True, step_norm=step_norm / self.L, residual=float("nan"),
                            energy=E, cuts=0, ctx=ctx)
@@ -418,7 +420,9 @@ class Solver:
                 x, E = x_fix, E_fix
                 step_norm = float("inf")
         if not math.isfinite(E):
-            raise _StepFailed("non-finite energy after the prescribed motion")
+            moved = float(np.max(np.abs(dx))) if len(self.hard_nodes) else 0.0
+            raise _StepFailed(f"non-finite energy after the prescribed motion (hard nodes moved up to {moved:.3e} m, "
+                              f"{self.inverted_count(x)} inverted tets)")
         resid = float("nan")
         while not converged and iters < o.newton:
             if self.terms:
@@ -495,17 +499,47 @@ class Solver:
         ib["converged"] = ia["converged"] and ib["converged"]
         ib["substeps"] = ia["substeps"] + ib["substeps"]
         ib["step_norm"] = max(ia["step_norm"], ib["step_norm"])
+        # the larger residual of the two halves (NaN only when neither ran a Newton iteration)
+        ra, rb = ia["residual"], ib["residual"]
+        ib["residual"] = ra if math.isnan(rb) else (rb if math.isnan(ra) else max(ra, rb))
         return xb, vb, ib
 
-    def step(self) -> StepStats:
+    def step_doubling(self, x_n, v_n, t_n, t1):
+        """(n,3) end positions of two half steps from (x_n, v_n, t_n) to t1 (each one an ordinary
+        step, halvings included), or None when they fail: the step-doubling estimate of the local
+        error is their difference from the full step (Backward Euler's local error is O(h^2), so
+        ``x(h) - x(2 x h/2)`` is about half of the full step's). The terms' state (contact
+        candidate sets, which depend on their history; closest points; poses) is saved before and
+        restored after, each attribute copied one level deep, so the full step then runs exactly
+        as it would without the estimate."""
+        import copy
+
+        saved = [(t, {k: copy.copy(v) for k, v in vars(t).items()}) for t in self.terms if hasattr(t, "__dict__")]
+        tm = 0.5 * (t_n + t1)
+        try:
+            xa, va, _ = self._advance(x_n, v_n, t_n, tm, 0)
+            xb, _, _ = self._advance(xa, va, tm, t1, 0)
+        except SolverError:
+            return None
+        finally:
+            for t, state in saved:
+                vars(t).clear()
+                vars(t).update(state)
+        return xb if np.all(np.isfinite(xb)) else None
+
+    def step(self, estimate: bool = False) -> StepStats:
         """Advance by ``opts.dt``; returns the step's statistics. Raises `SolverError` when the
-        state would become non-finite."""
+        state would become non-finite. ``estimate``: also take the step as two half steps
+        (`step_doubling`) and record the largest node distance between the two results, relative
+        to L, in ``StepStats.step_doubling`` (the step itself is the full step either way)."""
         for k in self.phase:
             self.phase[k] = 0.0
         t1 = self.t + self.opts.dt
+        x_half = self.step_doubling(self.x, self.v, self.t, t1) if estimate else None
         x, v, info = self._advance(self.x, self.v, self.t, t1, 0)
         if not (np.all(np.isfinite(x)) and np.all(np.isfinite(v))):
-            raise SolverError(f"step to t={t1:.6g} s produced non-finite positions")
+            bad = int(np.sum(~(np.all(np.isfinite(x), axis=1) & np.all(np.isfinite(v), axis=1))))
+            raise SolverError(f"step to t={t1:.6g} s produced non-finite positions ({bad} of {self.n} nodes)")
         self.x, self.v = x, (np.zeros_like(v) if self.opts.quasistatic else v)
         self.t = t1
         ke = 0.5 * float(np.sum(self.v * self._mass_times(self.v)))
@@ -515,7 +549,9 @@ class Solver:
                          step_norm=info["step_norm"], residual=info["residual"],
                          energy=info["energy"], elastic_energy=pe, kinetic_energy=ke,
                          inverted=self.inverted_count(self.x), substeps=info["substeps"],
-                         line_search_cuts=info["cuts"], phases=dict(self.phase))
+                         line_search_cuts=info["cuts"], phases=dict(self.phase),
+                         step_doubling=(float(np.max(np.linalg.norm(x_half - self.x, axis=1))) / self.L
+                                        if x_half is not None else float("nan")))
 
 
 class _StepFailed(Exception):
