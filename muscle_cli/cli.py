@@ -25,6 +25,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "wrap": ("muscle_cli.commands.wrap", "Carry cage nodes and fibres to a new sculpted rest shape."),
     "simulate": ("muscle_cli.commands.simulate", "Contraction with the transversely isotropic muscle material."),
     "run": ("muscle_cli.commands.run", "Run a validated YAML pipeline of steps."),
+    "stability": ("muscle_cli.commands.stability", "The stiff/extreme stability matrix: every case labelled honestly."),
     "study": ("muscle_cli.commands.study", "Error against run time over solver settings."),
 }
 
