@@ -10,7 +10,6 @@ import pytest
 from muscle_cli.cli import COMMANDS
 from conftest import ROOT, run_subprocess
 
-BUILT = {"check", "tetra", "place", "brush", "sculpt-resolve", "simulate", "wrap", "run"}
 
 
 def test_help_lists_every_subcommand(cli):
@@ -24,15 +23,7 @@ def test_help_lists_every_subcommand(cli):
 def test_subcommand_help(cli, name):
     r = cli(name, "--help")
     assert r.code == 0 and f"muscle {name}" in r.out
-    if name not in BUILT:
-        assert "NOT BUILT YET" in r.out
-
-
-@pytest.mark.parametrize("name", sorted(set(COMMANDS) - BUILT))
-def test_unbuilt_commands_say_so_and_exit_2(cli, name, tmp_path):
-    r = cli(name, "x.obj", "-o", str(tmp_path / "y.obj"))
-    assert r.code == 2 and "not built yet" in r.err
-    assert list(tmp_path.iterdir()) == []
+    assert "Examples:" in r.out   # every command's help shows how it is used
 
 
 def test_python_m_and_version():

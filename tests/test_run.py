@@ -169,18 +169,6 @@ def test_validation_errors_name_file_line_step_and_key(cli, work, name, text, li
     assert not (work / "o.obj").exists() and not (work / "a.obj").exists()
 
 
-def test_planned_step_type_is_not_built_yet(cli, work):
-    from muscle_cli.io.spec import command_info, step_types
-
-    planned = [n for n in step_types() if command_info(n).planned_issue]
-    if not planned:
-        pytest.skip("every subcommand is built")
-    name = planned[-1]
-    spec = write_spec(work / "p.yaml", f"version: 1\nsteps:\n  - run: {name}\n    in: cube.obj\n")
-    r = cli("run", spec.name, "--validate")
-    assert r.code == 2 and f"p.yaml:3: step 1 ({name}): step type '{name}' is not built yet (issue #" in r.err
-
-
 def test_set_errors_name_the_override(cli, work):
     spec = write_spec(work / "s.yaml", CHAIN)
     r = cli("run", spec.name, "--validate", "--set", "a.radiuss=1")

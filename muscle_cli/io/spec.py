@@ -201,7 +201,6 @@ class CommandInfo:
     params: dict[str, ParamInfo] = field(default_factory=dict)      # option keys -> info
     arguments: list[ParamInfo] = field(default_factory=list)
     has_overwrite: bool = False
-    planned_issue: str | None = None      # set when the module is still the planned placeholder
 
     @property
     def option_keys(self) -> list[str]:
@@ -234,11 +233,6 @@ def command_info(name: str) -> CommandInfo:
     except Exception as e:  # a module being built that does not import yet
         raise InputError(f"step type '{name}' cannot be loaded ({type(e).__name__}: {e})") from None
     info = CommandInfo(name, cmd)
-    cb = getattr(cmd, "callback", None)
-    if cb is not None and getattr(cb, "__module__", "") == "muscle_cli.commands.planned":
-        m = re.search(r"issue #(\d+)", cmd.help or "")
-        info.planned_issue = m.group(1) if m else "?"
-        return info
     for p in cmd.params:
         if p.name in RUNNER_OWNED:
             info.has_overwrite |= p.name == "overwrite"
@@ -512,9 +506,7 @@ def load_spec(path: str | Path, overrides: tuple[str, ...] | list[str] = (), *, 
                                f"{tags[tag].line})", step)
             step.tag = tag
             tags[tag] = step
-        info = command_info(run)
-        if info.planned_issue is not None:
-            raise ctx.fail(s.key_lines["run"], f"step type '{run}' is not built yet (issue #{info.planned_issue})", step)
+        command_info(run)
         steps.append(step)
 
     # --set TAG.OPTION=VALUE on steps
