@@ -38,7 +38,9 @@ starts from it; simulate takes it as its rest shape and refuses it), every tet n
 (another mesher's convention, reoriented), a sliver tet (volume 1e-4 of its neighbours'), two
 coincident nodes (one node split in two along a crack), the insertion pulled away at 100 m/s
 (1 m in 0.01 s), a free body solved quasistatically (a singular system: the solver must fail
-cleanly) and ``--fail-on-nonconvergence`` on a fold.
+cleanly), ``--fail-on-nonconvergence`` on a fold, and a fold without ``--allow-inverted`` (the
+matrix passes it to every other case so that it sees inverted final states: by default place and
+simulate refuse to write one, exit 1).
 
 Outcomes (`classify`)
 ---------------------
@@ -226,6 +228,11 @@ def extra_cases() -> list[Case]:
         Case("fold-fail-on-nonconvergence", "extra", "place", "stvk", 1e5, 0.49, 0.01, 5, "fold", "bar",
              ("--fail-on-nonconvergence",), expect=("failed",),
              note="a fold with --fail-on-nonconvergence: exit 1 naming the first unconverged step"),
+        Case("fold-inverted-fails-place", "extra", "place", "fixed_corotated", 1e5, 0.49, 1e-3, 10, "fold", "bar",
+             ("--no-allow-inverted",), expect=("failed",),
+             note="a fold that ends with inverted tets, without --allow-inverted: exit 1 naming the step, time and count"),
+        Case("fold-inverted-fails-simulate", "extra", "simulate", "muscle", 1e5, 0.49, 1e-3, 10, "fold", "bar",
+             ("--no-allow-inverted",), expect=("failed",), note="the same in simulate"),
     ]
     return out
 
@@ -451,6 +458,10 @@ def case_args(case: Case, ws: Workspace, out: Path) -> tuple[list[str], Path, Pa
     args = [case.command, str(ws.cage(case.cage)), "--constraints", str(ws.constraints(case.motion, T)),
             "--material", case.material, "--youngs", repr(case.youngs), "--poisson", repr(case.poisson),
             "--dt", repr(case.dt), "--report", str(rep), "-q"]
+    if "--no-allow-inverted" not in case.extra_args:
+        # the matrix looks at every final state, inverted ones included (by default place and
+        # simulate refuse to write a state with inverted tets: exit 1, tested by an extra case)
+        args.append("--allow-inverted")
     if case.command == "place":
         target = out / "placed.vtu"
         args += ["-o", str(target), "--steps", str(case.steps)]
@@ -458,7 +469,7 @@ def case_args(case: Case, ws: Workspace, out: Path) -> tuple[list[str], Path, Pa
         target = out / "sim"
         args += ["-o", str(target), "--duration", repr(T), "--fps", repr(1.0 / T), "--tendon-youngs", repr(case.youngs),
                  "--sigma-max", repr(case.youngs), "--activation", "1"]
-    extra = [str(ws.bone()) if a == "@bone" else a for a in case.extra_args]
+    extra = [str(ws.bone()) if a == "@bone" else a for a in case.extra_args if a != "--no-allow-inverted"]
     if "--bone" in extra:
         extra += ["--sdf-cache", str(ws.root / "sdf")]
     return args + extra, rep, target

@@ -173,6 +173,12 @@ def test_extra_cases_end_as_expected(fast_rows):
     for rid in ("pull-100m/s-stvk", "pull-100m/s-neohookean", "pull-100m/s-stvk-newton1"):
         assert rows[rid]["label"] not in S.SOUND, rows[rid]
     assert rows["pull-100m/s-stvk-newton1"]["converged"] is True and rows["pull-100m/s-stvk-newton1"]["inverted_tets"] > 0
+    # by default a final state with inverted tets is a failure (exit 1, nothing written) whose
+    # message names the step, the time and the count
+    for rid in ("fold-inverted-fails-place", "fold-inverted-fails-simulate"):
+        r = rows[rid]
+        assert r["exit"] == 1 and r["label"] == "failed" and r["problems"] == [], r
+        assert "inverted tets (first inverted at step" in r["message"] and "nothing written" in r["message"], r
 
 
 def test_synthetic_inputs(tmp_path, cli):

@@ -115,6 +115,8 @@ def tet_volume(x, tets) -> float:
               help="Folder of cached bone SDFs (default: $XDG_CACHE_HOME/muscle_cli/sdf).")
 @click.option("--name", "muscle_name", default=None,
               help="This muscle's name for the constraints' \"muscle\" keys (default: the cage file's stem).")
+@click.option("--allow-inverted", is_flag=True,
+              help="Write the result even if tets are inverted at the end (by default that is a failure, exit 1).")
 @click.option("--fail-on-nonconvergence", is_flag=True, help="Exit 1 if any step did not converge.")
 @click.option("--error-estimate", is_flag=True,
               help="Also estimate each step's local error by step doubling (two half steps from the same state; "
@@ -126,7 +128,7 @@ def tet_volume(x, tets) -> float:
 @common
 def command(cage_path, constraints_path, output, render_out, bones, muscles, material, youngs, poisson, density, dt,
             duration, steps, settle, newton, tol, damping_stiffness, damping_mass, mass, quasistatic, collision_offset,
-            contact_stiffness, contact_damping, voxel, sdf_cache, muscle_name, fail_on_nonconvergence, error_estimate, units,
+            contact_stiffness, contact_damping, voxel, sdf_cache, muscle_name, allow_inverted, fail_on_nonconvergence, error_estimate, units,
             overwrite, report_path, preview_path):
     """Place a muscle cage: manipulators drive its hard nodes, it deforms elastically and is
     pushed out of bones and other muscles.
@@ -267,6 +269,12 @@ def command(cage_path, constraints_path, output, render_out, bones, muscles, mat
         raise ComputeError(f"{cage_path}: {len(unconverged)} of {steps} steps did not converge (first: step "
                            f"{unconverged[0]}, t={stats[unconverged[0] - 1].time:.3g} s, step indicator "
                            f"{stats[unconverged[0] - 1].step_norm:.2e}); nothing written")
+    if stats and stats[-1].inverted and not allow_inverted:
+        first = next(i for i, s_ in enumerate(stats) if s_.inverted)
+        raise ComputeError(f"{cage_path}: "f"the final state has {stats[-1].inverted} inverted tets (first inverted at step "
+                           f"{first + 1} of {steps}, t={stats[first].time:.3g} s, {stats[first].inverted} tets); nothing "
+                           "written (try a smaller --dt, a gentler motion, a stiffer or another material; "
+                           "--allow-inverted writes it anyway)")
     placed = Cage(x, cage.tets, rest=X, fibre=cage.fibre, region=cage.region, embed_tet=cage.embed_tet,
                   embed_weights=cage.embed_weights, render=cage.render, point_data=cage.point_data,
                   cell_data=cage.cell_data)

@@ -108,6 +108,8 @@ def _check_positive(**kw):
               help="Also write a USD cache (.usdc/.usda) of the render meshes and bones (needs usd-core).")
 @click.option("--plot", "plot_path", type=click.Path(dir_okay=False), default=None,
               help="PNG plot of activation, volume change and fibre stretch against time.")
+@click.option("--allow-inverted", is_flag=True,
+              help="Write the result even if tets are inverted at the end (by default that is a failure, exit 1).")
 @click.option("--fail-on-nonconvergence", is_flag=True, help="Exit 1 (writing nothing) if any step did not converge.")
 @click.option("--error-estimate", is_flag=True,
               help="Also estimate each step's local error by step doubling (two half steps from the same state; "
@@ -120,7 +122,7 @@ def _check_positive(**kw):
 def command(cages, cage_names, constraints_path, activations, output, materials, youngs, tendon_youngs, sigma_max, poisson,
             density, dt, duration, fps, newton, tol, quasistatic, damping_stiffness, damping_mass, bones,
             collision_offset, contact_stiffness, contact_damping, muscle_collisions, voxel, sdf_cache, usd_path,
-            plot_path, fail_on_nonconvergence, error_estimate, units, overwrite, report_path, preview_path):
+            plot_path, allow_inverted, fail_on_nonconvergence, error_estimate, units, overwrite, report_path, preview_path):
     """Simulate the contraction of one or more muscles in one solve.
 
     Each CAGE's current points are its rest shape (a placed or wrapped cage starts unstressed).
@@ -329,6 +331,12 @@ def command(cages, cage_names, constraints_path, activations, output, materials,
         s0 = stats[unconverged[0] - 1]
         raise ComputeError(f"{len(unconverged)} of {steps} steps did not converge (first: step {unconverged[0]}, "
                            f"t={s0.time:.3g} s, step indicator {s0.step_norm:.2e}); nothing written")
+    if stats and stats[-1].inverted and not allow_inverted:
+        first = next(i for i, s_ in enumerate(stats) if s_.inverted)
+        raise ComputeError(""f"the final state has {stats[-1].inverted} inverted tets (first inverted at step "
+                           f"{first + 1} of {steps}, t={stats[first].time:.3g} s, {stats[first].inverted} tets); nothing "
+                           "written (try a smaller --dt, a gentler motion, a stiffer or another material; "
+                           "--allow-inverted writes it anyway)")
     x = solver.x
     hard_err = float(np.max(np.abs(x[scene.hard_nodes] - scene.hard_targets(solver.t)))) if len(scene.hard_nodes) else 0.0
 
