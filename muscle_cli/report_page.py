@@ -92,7 +92,7 @@ def write_index(page: Path, spec, results) -> None:
              "</head><body>", f"<h1>{_t(spec.description or spec.path.name)}</h1>",
              f"<p>Pipeline <code>{_t(str(spec.path))}</code>: {len(spec.steps)} steps.</p>"]
     if imgs:
-        parts.append(f'<p><a href="summary.png"><img src="summary.png" alt="every stage\'s preview"></a></p>')
+        parts.append('<p><a href="summary.png"><img src="summary.png" alt="every stage\'s preview"></a></p>')
     parts.append("<ol>")
     for st in spec.ordered():
         r = by_step.get(st.index)

@@ -14,7 +14,7 @@ import meshio
 import numpy as np
 import pytest
 
-from muscle_cli.io.cage import Cage, boundary_faces, write_cage
+from muscle_cli.io.cage import Cage, write_cage
 from tests.meshgen import box_tets
 
 L, W = 0.1, 0.02   # bar length along x and width, m

@@ -140,7 +140,6 @@ def command(cages, cage_names, constraints_path, activations, output, materials,
           --bone humerus.obj --bone forearm.obj -o sim --usd sim.usdc --preview sheet.png
     """
     from muscle_cli.io.atomic import OutputDir, check_output_path
-    from muscle_cli.io.cage import boundary_faces
     from muscle_cli.io.constraints import read_constraints
     from muscle_cli.io.meshes import read_cage_file, read_surface
     from muscle_cli.io.report import Report
