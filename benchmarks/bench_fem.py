@@ -12,8 +12,6 @@ in the mean only).
 
 from __future__ import annotations
 
-import json
-import math
 import multiprocessing as mp
 import sys
 import time

@@ -20,39 +20,33 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _common import muscle  # noqa: E402
+
 S = ROOT / "sample_data"
 TARGET = 5000
-
-
-def _muscle(*args) -> None:
-    from muscle_cli.cli import main
-
-    try:
-        main([str(a) for a in args])
-    except SystemExit as e:
-        if e.code:
-            raise RuntimeError(f"muscle {args[0]} exited {e.code}")
 
 
 def run() -> str:
     with tempfile.TemporaryDirectory() as d:
         t = Path(d)
         for m in ("biceps", "brachialis"):
-            _muscle("tetra", "-q", S / f"{m}.obj", "-o", t / f"{m}.vtu", "--target-tets", TARGET, "--enclose")
-        _muscle("place", "-q", t / "brachialis.vtu", "--constraints", S / "place_brachialis.json", "--bone",
+            muscle("tetra", "-q", S / f"{m}.obj", "-o", t / f"{m}.vtu", "--target-tets", TARGET, "--enclose")
+        muscle("place", "-q", t / "brachialis.vtu", "--constraints", S / "place_brachialis.json", "--bone",
                 S / "humerus.obj", "-o", t / "brachialis_placed.vtu", "--material", "fixed_corotated", "--sdf-cache", t / "sdf")
-        _muscle("place", "-q", t / "biceps.vtu", "--constraints", S / "place_biceps.json", "--bone", S / "humerus.obj",
+        muscle("place", "-q", t / "biceps.vtu", "--constraints", S / "place_biceps.json", "--bone", S / "humerus.obj",
                 "--muscle", t / "brachialis_placed.vtu", "-o", t / "biceps_placed.vtu", "--sdf-cache", t / "sdf")
         args = [t / "biceps_placed.vtu", t / "brachialis_placed.vtu", "--name", "biceps", "--name", "brachialis",
                 "--constraints", S / "simulate_arm.json", "--activation", S / "activation.json",
                 "--bone", S / "humerus.obj", "--bone", S / "forearm.obj", "--sdf-cache", t / "sdf", "--fps", "24",
                 "--overwrite", "-q"]
-        _muscle("simulate", *args, "-o", t / "warm", "--duration", "0.05")
+        muscle("simulate", *args, "-o", t / "warm", "--duration", "0.05")
         runs = []
         for k in range(3):
             rp = t / f"r{k}.json"
             t0 = time.perf_counter()
-            _muscle("simulate", *args, "-o", t / f"sim{k}", "--report", rp)
+            muscle("simulate", *args, "-o", t / f"sim{k}", "--report", rp)
             wall = time.perf_counter() - t0
             runs.append((wall, json.loads(rp.read_text())))
     runs.sort(key=lambda r: r[1]["solve_time_s"])

@@ -22,19 +22,13 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _common import muscle  # noqa: E402
+
 SRC = ROOT / "sample_data" / "biceps.obj"
 TARGET = 50000
 CENTER, RADIUS, DIRECTION = [0.0, 0.022, -0.215], 0.025, np.array([0.0, 1.0, 0.0])
-
-
-def _muscle(*args) -> None:
-    from muscle_cli.cli import main
-
-    try:
-        main([str(a) for a in args])
-    except SystemExit as e:
-        if e.code:
-            raise RuntimeError(f"muscle {args[0]} exited {e.code}")
 
 
 def run() -> str:
@@ -47,7 +41,7 @@ def run() -> str:
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
         cage_p = tmp / "b.vtu"
-        _muscle("tetra", "-q", SRC, "-o", cage_p, "--target-tets", TARGET)
+        muscle("tetra", "-q", SRC, "-o", cage_p, "--target-tets", TARGET)
         cage = read_cage(cage_p)
         V1, F = cage.render.vertices, cage.render.triangles     # the sidecar: S1 of the command below
         V2 = brush(V1, F, CENTER, RADIUS, -0.006, DIRECTION)
@@ -71,7 +65,7 @@ def run() -> str:
         cmd = []
         for k in range(3):
             rp = tmp / f"r{k}.json"
-            _muscle("wrap", "-q", cage_p, "--from", render_sidecar(cage_p), "--to", s2, "-o", tmp / f"w{k}.vtu",
+            muscle("wrap", "-q", cage_p, "--from", render_sidecar(cage_p), "--to", s2, "-o", tmp / f"w{k}.vtu",
                     "--report", rp)
             cmd.append(json.loads(rp.read_text()))
 

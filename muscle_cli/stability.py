@@ -791,18 +791,13 @@ def grid(rows: list[dict]) -> dict:
 
 def machine() -> dict:
     """Where and when the matrix ran."""
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
     import numba
     import scipy
 
     from muscle_cli import __version__
+    from muscle_cli.io.report import cpu_model
+
+    cpu = cpu_model()
 
     return {"date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
             "platform": platform.platform(), "cpu": cpu, "cpus": os.cpu_count(),

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from muscle_cli.errors import InputError
-from muscle_cli.fem.coupling import SLIDING, SOFT, TieTerm, Ties, barycentric_on_triangles
+from muscle_cli.fem.coupling import SLIDING, SOFT, TieTerm, Ties
+from muscle_cli.geometry.selectors import triangle_barycentric
 from muscle_cli.io.constraints import read_constraints
 
 
@@ -61,13 +62,13 @@ def test_tie_gradient_and_hessian_match_finite_differences():
     assert np.max(np.abs(g.sum(axis=0))) < 1e-12
 
 
-def test_barycentric_on_triangles_reproduces_points():
+def test_triangle_barycentric_reproduces_points():
     rng = np.random.default_rng(1)
     A, B, C = (rng.normal(size=(50, 3)) for _ in range(3))
     w = rng.uniform(0, 1, (50, 3))
     w /= w.sum(axis=1, keepdims=True)
     Q = w[:, :1] * A + w[:, 1:2] * B + w[:, 2:] * C
-    assert np.max(np.abs(barycentric_on_triangles(Q, A, B, C) - w)) < 1e-10
+    assert np.max(np.abs(triangle_barycentric(Q, A, B, C) - w)) < 1e-10
 
 
 def test_keyed_sdf_collider_moves_with_the_bone():

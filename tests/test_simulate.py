@@ -112,15 +112,7 @@ def test_active_fibre_stress_on_one_element(alpha, l):
     stretched by l along its fibre: sigma_max * alpha * f_act(l) (REFERENCES, Blemker 2005)."""
     from muscle_cli.fem import kernels as K
     from muscle_cli.fem.materials import element_params
-
-    def f_act(l):
-        if 0.4 <= l <= 0.6:
-            return 9 * (l - 0.4) ** 2
-        if 0.6 < l < 1.4:
-            return 1 - 4 * (1 - l) ** 2
-        if 1.4 <= l <= 1.6:
-            return 9 * (l - 1.6) ** 2
-        return 0.0
+    from tests.test_fem_materials import _f_act_ref as f_act   # REFERENCES' f_act, written out
 
     smax = 2.0e5
     F = np.diag([l, 1 / np.sqrt(l), 1 / np.sqrt(l)])[None]

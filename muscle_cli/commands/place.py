@@ -29,23 +29,6 @@ def default_cache_dir() -> Path:
     return Path(base) / "muscle_cli" / "sdf"
 
 
-def render_of(cage):
-    """(embed_tet, embed_weights, render ObjMesh or None): the cage's render embedding, or its
-    boundary nodes embedded with unit weights when the cage is bare."""
-    if cage.embed_tet is not None:
-        return cage.embed_tet, cage.embed_weights, cage.render
-    from muscle_cli.io.cage import boundary_faces
-
-    nodes = np.unique(boundary_faces(cage.tets))
-    first = np.full(cage.n_nodes, -1)
-    for a in range(4):
-        sel = first[cage.tets[:, a]] < 0
-        first[cage.tets[sel, a]] = np.flatnonzero(sel)
-    tet = first[nodes]
-    w = (cage.tets[tet] == nodes[:, None]).astype(np.float64)
-    return tet, w, None
-
-
 def other_surface(path: Path, units: str):
     """(V, T) of another muscle's render surface at its current pose."""
     from muscle_cli.io.cage import boundary_faces
@@ -218,10 +201,14 @@ def command(cage_path, constraints_path, output, render_out, bones, muscles, mat
         rep.component("bvh")
 
     from muscle_cli.fem.contact import ContactTerm
-    from muscle_cli.fem.integrate import ElementGroup, Solver, SolverError, SolverOptions
+    from muscle_cli.fem.integrate import (ElementGroup, Solver, SolverError, SolverOptions, check_outcome,
+                                          run_figures, warn_outcome)
     from muscle_cli.fem.materials import element_params, material_id
 
-    etet, ew, render = render_of(cage)
+    from muscle_cli.simulation import render_embedding
+
+    etet, ew, _ = render_embedding(cage)
+    render = cage.render
     if render is None and (out_obj is not None or out_png is not None):
         raise InputError(f"{cage_path}: no embedded render mesh (a bare cage), so --render-out/--preview have "
                          "nothing to write; run muscle tetra to embed one")
@@ -263,18 +250,8 @@ def command(cage_path, constraints_path, output, render_out, bones, muscles, mat
     hard_err = float(np.max(np.abs(x[bc.hard_nodes] - bc.hard_targets(solver.t)))) if len(bc.hard_nodes) else 0.0
     pen_after = contact.penetration(x) if contact else []
     v0, v1 = tet_volume(X, cage.tets), tet_volume(x, cage.tets)
-    unconverged = [i + 1 for i, s in enumerate(stats) if not s.converged]
-
-    if unconverged and fail_on_nonconvergence:
-        raise ComputeError(f"{cage_path}: {len(unconverged)} of {steps} steps did not converge (first: step "
-                           f"{unconverged[0]}, t={stats[unconverged[0] - 1].time:.3g} s, step indicator "
-                           f"{stats[unconverged[0] - 1].step_norm:.2e}); nothing written")
-    if stats and stats[-1].inverted and not allow_inverted:
-        first = next(i for i, s_ in enumerate(stats) if s_.inverted)
-        raise ComputeError(f"{cage_path}: "f"the final state has {stats[-1].inverted} inverted tets (first inverted at step "
-                           f"{first + 1} of {steps}, t={stats[first].time:.3g} s, {stats[first].inverted} tets); nothing "
-                           "written (try a smaller --dt, a gentler motion, a stiffer or another material; "
-                           "--allow-inverted writes it anyway)")
+    unconverged = check_outcome(stats, steps, fail_on_nonconvergence=fail_on_nonconvergence,
+                                allow_inverted=allow_inverted, where=str(cage_path))
     placed = Cage(x, cage.tets, rest=X, fibre=cage.fibre, region=cage.region, embed_tet=cage.embed_tet,
                   embed_weights=cage.embed_weights, render=cage.render, point_data=cage.point_data,
                   cell_data=cage.cell_data)
@@ -303,27 +280,12 @@ def command(cage_path, constraints_path, output, render_out, bones, muscles, mat
                           "damping_mass_per_s": damping_mass, "mass": mass, "quasistatic": quasistatic,
                           "collision_offset_m": collision_offset, "contact_stiffness_n_per_m": contact_stiffness,
                           "contact_damping_s": contact_damping, "linear_solver": solver.solver.method}
-        rep["steps"] = steps
+        rep.data.update(run_figures(stats, steps, run_s, error_estimate))
         rep["simulated_time_s"] = solver.t
-        rep["solve_time_s"] = run_s
-        rep["steps_per_s"] = steps / run_s if run_s > 0 else None
-        rep["newton_iterations"] = [s.iterations for s in stats]
-        rep["substeps"] = [s.substeps for s in stats]
-        rep["step_error_indicator"] = [s.step_norm for s in stats]
-        rep["max_residual"] = max((s.residual for s in stats if math.isfinite(s.residual)), default=None)
-        if error_estimate:  # step doubling, relative to the rest bounding-box diagonal (null: the half steps failed)
-            rep["step_doubling_error"] = [s.step_doubling for s in stats]
-            rep["max_step_doubling_error"] = max((s.step_doubling for s in stats if math.isfinite(s.step_doubling)),
-                                                 default=None)
-        rep["converged"] = not unconverged
-        rep["unconverged_steps"] = unconverged
-        rep["energy"] = [s.elastic_energy + s.kinetic_energy for s in stats]
         rep["max_penetration_m"] = dict(zip(cnames, pen_after))
         rep["max_penetration_before_m"] = dict(zip(cnames, pen_before))
         rep["volume_change"] = (v1 - v0) / v0
-        rep["inverted_tets"] = stats[-1].inverted if stats else 0
         rep["hard_node_error_m"] = hard_err
-        rep["phase_s"] = {k: float(sum(s.phases.get(k, 0.0) for s in stats)) for k in ("elements", "assembly", "solve", "terms")}
         for p in (out_vtu, out_side if cage.render is not None else None, out_obj, out_png):
             if p is not None:
                 rep.output(p)
@@ -335,9 +297,4 @@ def command(cage_path, constraints_path, output, render_out, bones, muscles, mat
                f"volume change {100 * (v1 - v0) / v0:+.2f} %; inverted tets {rep['inverted_tets']}; "
                f"penetration {pen_s or 'no colliders'}; "
                f"{'all steps converged' if not unconverged else f'{len(unconverged)} steps did not converge'}")
-    if unconverged:
-        log.warning("%d of %d steps did not converge (first: step %d); see the report's step_error_indicator",
-                    len(unconverged), steps, unconverged[0])
-    if rep["inverted_tets"]:
-        log.warning("%d tets are inverted at the end (check the result: the material or the motion is too extreme "
-                    "for this cage; see the report)", rep["inverted_tets"])
+    warn_outcome(log, unconverged, steps, rep["inverted_tets"])

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import click
-import numpy as np
 
 from muscle_cli.commands.options import common, overwrite_opt, report_opt, units_opt
 from muscle_cli.errors import InputError
@@ -35,7 +34,7 @@ def command(before, after, output, colliders, offset, epsilon, units, overwrite,
     from muscle_cli.geometry.bvh import BVH
     from muscle_cli.geometry.resolve import resolve
     from muscle_cli.io.atomic import Outputs
-    from muscle_cli.io.meshes import read_surface
+    from muscle_cli.io.meshes import check_same_mesh, read_surface
     from muscle_cli.io.obj import units_scale
     from muscle_cli.io.report import Report
 
@@ -46,12 +45,7 @@ def command(before, after, output, colliders, offset, epsilon, units, overwrite,
     out_rep = outs.add(report_path, option="--report")
     s1 = read_surface(before, units, closed=False)
     s2 = read_surface(after, units, closed=False)
-    if len(s1.vertices) != len(s2.vertices):
-        raise InputError(f"{after}: has {len(s2.vertices)} vertices but {before} has {len(s1.vertices)}; "
-                         "expected two states of the same mesh")
-    if not (np.array_equal(s1.face_offsets, s2.face_offsets) and np.array_equal(s1.face_vertices, s2.face_vertices)):
-        raise InputError(f"{after}: its faces differ from {before}'s ({s2.n_faces} vs {s1.n_faces} faces); "
-                         "expected two states of the same mesh")
+    check_same_mesh(s1, s2, before, after)
     rep = Report("sculpt-resolve", units)
     rep.input("before", before)
     rep.input("after", after)

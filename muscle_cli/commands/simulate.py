@@ -259,7 +259,8 @@ def command(cages, cage_names, constraints_path, activations, output, materials,
     if len(scene.hard_nodes) == 0 and not quasistatic:
         log.warning("no hard constraint applies: the muscles are free")
     groups = element_groups(scene, youngs=youngs, tendon_youngs=tendon_youngs, poisson=poisson, sigma_max=sigma_max)
-    from muscle_cli.fem.integrate import Solver, SolverError, SolverOptions
+    from muscle_cli.fem.integrate import (Solver, SolverError, SolverOptions, check_outcome, run_figures,
+                                          warn_outcome)
 
     opts = SolverOptions(dt=dt, newton=newton, tol=tol, damping_stiffness=damping_stiffness,
                          damping_mass=damping_mass, quasistatic=quasistatic)
@@ -325,17 +326,8 @@ def command(cages, cage_names, constraints_path, activations, output, materials,
     except SolverError as e:  # the step's number, then the solver's time and measure
         raise ComputeError(f"{', '.join(cages)}: step {len(stats) + 1} of {steps}: {e}") from None
     run_s = time.perf_counter() - t_run
-    unconverged = [i + 1 for i, s in enumerate(stats) if not s.converged]
-    if unconverged and fail_on_nonconvergence:
-        s0 = stats[unconverged[0] - 1]
-        raise ComputeError(f"{len(unconverged)} of {steps} steps did not converge (first: step {unconverged[0]}, "
-                           f"t={s0.time:.3g} s, step indicator {s0.step_norm:.2e}); nothing written")
-    if stats and stats[-1].inverted and not allow_inverted:
-        first = next(i for i, s_ in enumerate(stats) if s_.inverted)
-        raise ComputeError(""f"the final state has {stats[-1].inverted} inverted tets (first inverted at step "
-                           f"{first + 1} of {steps}, t={stats[first].time:.3g} s, {stats[first].inverted} tets); nothing "
-                           "written (try a smaller --dt, a gentler motion, a stiffer or another material; "
-                           "--allow-inverted writes it anyway)")
+    unconverged = check_outcome(stats, steps, fail_on_nonconvergence=fail_on_nonconvergence,
+                                allow_inverted=allow_inverted)
     x = solver.x
     hard_err = float(np.max(np.abs(x[scene.hard_nodes] - scene.hard_targets(solver.t)))) if len(scene.hard_nodes) else 0.0
 
@@ -461,28 +453,13 @@ def command(cages, cage_names, constraints_path, activations, output, materials,
                               "collision_offset_m": collision_offset, "contact_stiffness_n_per_m": contact_stiffness,
                               "contact_damping_s": contact_damping, "muscle_collisions": muscle_collisions,
                               "linear_solver": solver.solver.method}
-            rep["steps"] = steps
+            rep.data.update(run_figures(stats, steps, run_s, error_estimate))
             rep["frames"] = len(snapshots)
             rep["simulated_time_s"] = solver.t
-            rep["solve_time_s"] = run_s
-            rep["steps_per_s"] = steps / run_s if run_s > 0 else None
-            rep["newton_iterations"] = [s.iterations for s in stats]
-            rep["substeps"] = [s.substeps for s in stats]
-            rep["step_error_indicator"] = [s.step_norm for s in stats]
-            rep["max_residual"] = max((s.residual for s in stats if math.isfinite(s.residual)), default=None)
-            if error_estimate:  # step doubling, relative to the rest bounding-box diagonal (null: the half steps failed)
-                rep["step_doubling_error"] = [s.step_doubling for s in stats]
-                rep["max_step_doubling_error"] = max((s.step_doubling for s in stats if math.isfinite(s.step_doubling)),
-                                                     default=None)
-            rep["converged"] = not unconverged
-            rep["unconverged_steps"] = unconverged
-            rep["energy"] = [s.elastic_energy + s.kinetic_energy for s in stats]
             rep["max_penetration_m"] = pen
             rep["volume_change"] = {b.name: records[-1]["volume_change"][b.name] for b in bodies}
             rep["max_abs_volume_change"] = max(abs(r["volume_change"][b.name]) for r in records for b in bodies)
-            rep["inverted_tets"] = stats[-1].inverted if stats else 0
             rep["hard_node_error_m"] = hard_err
-            rep["phase_s"] = {k: float(sum(s.phases.get(k, 0.0) for s in stats)) for k in ("elements", "assembly", "solve", "terms")}
             rep["per_frame"] = records
             rep.output(output)
             for opt in ("--usd", "--preview", "--plot"):
@@ -508,12 +485,7 @@ def command(cages, cage_names, constraints_path, activations, output, materials,
                f"volume change {vc}; inverted tets {rep['inverted_tets']}; "
                f"penetration {pen_s or 'no colliders'}; "
                f"{'all steps converged' if not unconverged else f'{len(unconverged)} steps did not converge'}")
-    if unconverged:
-        log.warning("%d of %d steps did not converge (first: step %d); see the report's step_error_indicator",
-                    len(unconverged), steps, unconverged[0])
-    if rep["inverted_tets"]:
-        log.warning("%d tets are inverted at the end (check the result: the material or the motion is too extreme "
-                    "for this cage; see the report)", rep["inverted_tets"])
+    warn_outcome(log, unconverged, steps, rep["inverted_tets"])
 
 
 def _sheet_frames(n: int, k: int = 6) -> list[int]:

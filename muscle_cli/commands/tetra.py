@@ -123,15 +123,11 @@ def command(surface, output, target_tets, max_volume, min_dihedral, radius_edge,
     """
     from muscle_cli.io.atomic import Outputs
     from muscle_cli.io.cage import Cage, render_sidecar, write_cage
-    from muscle_cli.io.report import Report
+    from muscle_cli.io.report import Report, Timings
 
     rep = Report("tetra", units)  # its clock starts here: wall_time_s covers the whole command
-    timings: dict[str, float] = {}
-
-    def lap(name: str, t0: float) -> float:
-        t = time.perf_counter()
-        timings[name] = timings.get(name, 0.0) + (t - t0)
-        return t
+    timings = Timings()
+    lap = timings.lap
 
     surface = Path(surface)
     if target_tets is not None and max_volume is not None:

@@ -89,17 +89,13 @@ def command(cage_path, s1_path, s2_path, output, falloff_text, min_dihedral, rep
     """
     from muscle_cli.io.atomic import Outputs
     from muscle_cli.io.cage import Cage, render_sidecar, write_cage
-    from muscle_cli.io.meshes import check_suffix, CAGE_FORMATS, read_cage_file, read_surface
+    from muscle_cli.io.meshes import CAGE_FORMATS, check_same_mesh, check_suffix, read_cage_file, read_surface
     from muscle_cli.io.obj import units_scale
-    from muscle_cli.io.report import Report
+    from muscle_cli.io.report import Report, Timings
 
     rep = Report("wrap", units)
-    timings: dict[str, float] = {}
-
-    def lap(name: str, t0: float) -> float:
-        t = time.perf_counter()
-        timings[name] = timings.get(name, 0.0) + (t - t0)
-        return t
+    timings = Timings()
+    lap = timings.lap
 
     sc = units_scale(units)
     falloff = _falloff(falloff_text, sc)
@@ -117,12 +113,7 @@ def command(cage_path, s1_path, s2_path, output, falloff_text, min_dihedral, rep
     cage = read_cage_file(cage_path, units)
     s1 = read_surface(s1_path, units, closed=False, what="surface (--from)")
     s2 = read_surface(s2_path, units, closed=False, what="surface (--to)")
-    if len(s1.vertices) != len(s2.vertices):
-        raise InputError(f"{s2_path}: has {len(s2.vertices)} vertices but {s1_path} has {len(s1.vertices)}; "
-                         "expected two states of the same mesh (--from before, --to after the sculpt)")
-    if not (np.array_equal(s1.face_offsets, s2.face_offsets) and np.array_equal(s1.face_vertices, s2.face_vertices)):
-        raise InputError(f"{s2_path}: its faces differ from {s1_path}'s ({s2.n_faces} vs {s1.n_faces} faces); "
-                         "expected two states of the same mesh (--from before, --to after the sculpt)")
+    check_same_mesh(s1, s2, s1_path, s2_path, "--from before, --to after the sculpt")
     if cage.render is not None and len(cage.render.vertices) != len(s1.vertices):
         raise InputError(f"{s1_path}: has {len(s1.vertices)} vertices but the render mesh of {cage_path} "
                          f"({render_sidecar(cage_path).name}) has {len(cage.render.vertices)}; expected the cage's "

@@ -52,20 +52,6 @@ class Ties:
         return np.concatenate([self.node[:, None], self.tri], axis=1)
 
 
-def barycentric_on_triangles(Q, A, B, C):
-    """(k,3) barycentric weights of points Q (k,3) m on triangles A, B, C (k,3) m (Q on the plane)."""
-    v0, v1, v2 = B - A, C - A, Q - A
-    d00 = np.einsum("ij,ij->i", v0, v0)
-    d01 = np.einsum("ij,ij->i", v0, v1)
-    d11 = np.einsum("ij,ij->i", v1, v1)
-    d20 = np.einsum("ij,ij->i", v2, v0)
-    d21 = np.einsum("ij,ij->i", v2, v1)
-    den = d00 * d11 - d01 * d01
-    v = (d11 * d20 - d01 * d21) / den
-    w = (d00 * d21 - d01 * d20) / den
-    return np.stack([1.0 - v - w, v, w], axis=1)
-
-
 def closest_facing(tm, P):
     """Closest points ``q`` (k,3) m and triangles (k,) on a `TriangleMesh` for points P (k,3) m,
     preferring, among triangles at the same distance (a closest point on an edge or a corner),
@@ -100,7 +86,7 @@ def bind_ties(cs, bodies: dict, hard: np.ndarray) -> Ties:
     manipulator). `InputError` naming the constraint for an unknown muscle or an empty pick.
     """
     from muscle_cli.geometry.closest import TriangleMesh
-    from muscle_cli.geometry.selectors import select_nodes
+    from muscle_cli.geometry.selectors import select_nodes, triangle_barycentric
 
     nodes, tris, barys, rests, ks, modes, summary = [], [], [], [], [], [], []
     surf_cache: dict = {}
@@ -124,7 +110,7 @@ def bind_ties(cs, bodies: dict, hard: np.ndarray) -> Ties:
             o2, tm, F2 = surf_cache[c.to]
             if len(idx):
                 q, tri = closest_facing(tm, P[idx])
-                b = barycentric_on_triangles(q, tm.A[tri], tm.B[tri], tm.C[tri])
+                b = triangle_barycentric(q, tm.A[tri], tm.B[tri], tm.C[tri])
                 nodes.append(off + idx)
                 tris.append(o2 + F2[tri])
                 barys.append(b)

@@ -554,5 +554,56 @@ class Solver:
                                         if x_half is not None else float("nan")))
 
 
+def check_outcome(stats: list, steps: int, *, fail_on_nonconvergence: bool, allow_inverted: bool,
+                  where: str = "") -> list[int]:
+    """The 1-based numbers of the unconverged steps of a run (``stats``: its `StepStats`);
+    `ComputeError` naming the first offending step, its time and the measure when the user asked
+    non-convergence to be fatal, or when the final state has inverted tets and ``allow_inverted``
+    is off. ``where`` prefixes the message (e.g. the cage file)."""
+    pre = f"{where}: " if where else ""
+    unconverged = [i + 1 for i, s in enumerate(stats) if not s.converged]
+    if unconverged and fail_on_nonconvergence:
+        s0 = stats[unconverged[0] - 1]
+        raise ComputeError(f"{pre}{len(unconverged)} of {steps} steps did not converge (first: step {unconverged[0]}, "
+                           f"t={s0.time:.3g} s, step indicator {s0.step_norm:.2e}); nothing written")
+    if stats and stats[-1].inverted and not allow_inverted:
+        first = next(i for i, s in enumerate(stats) if s.inverted)
+        raise ComputeError(f"{pre}the final state has {stats[-1].inverted} inverted tets (first inverted at step "
+                           f"{first + 1} of {steps}, t={stats[first].time:.3g} s, {stats[first].inverted} tets); nothing "
+                           "written (try a smaller --dt, a gentler motion, a stiffer or another material; "
+                           "--allow-inverted writes it anyway)")
+    return unconverged
+
+
+def run_figures(stats: list, steps: int, solve_s: float, estimate: bool = False) -> dict:
+    """The solver figures every place/simulate report carries (DESIGN §4), from a run's
+    `StepStats`: steps, solve time and steps/s, per-step Newton iterations, substeps, error
+    indicator (and step-doubling error with ``estimate``) and energy, max residual, convergence,
+    inverted tets at the end and the time per solver phase."""
+    fin = lambda vals: max((v for v in vals if math.isfinite(v)), default=None)  # noqa: E731
+    unconverged = [i + 1 for i, s in enumerate(stats) if not s.converged]
+    out = {"steps": steps, "solve_time_s": solve_s, "steps_per_s": steps / solve_s if solve_s > 0 else None,
+           "newton_iterations": [s.iterations for s in stats], "substeps": [s.substeps for s in stats],
+           "step_error_indicator": [s.step_norm for s in stats], "max_residual": fin(s.residual for s in stats)}
+    if estimate:  # step doubling, relative to the rest bounding-box diagonal (null: the half steps failed)
+        out["step_doubling_error"] = [s.step_doubling for s in stats]
+        out["max_step_doubling_error"] = fin(s.step_doubling for s in stats)
+    out.update(converged=not unconverged, unconverged_steps=unconverged,
+               energy=[s.elastic_energy + s.kinetic_energy for s in stats],
+               inverted_tets=stats[-1].inverted if stats else 0,
+               phase_s={k: float(sum(s.phases.get(k, 0.0) for s in stats)) for k in ("elements", "assembly", "solve", "terms")})
+    return out
+
+
+def warn_outcome(log, unconverged: list[int], steps: int, inverted: int) -> None:
+    """The warnings of a run that was written although steps did not converge or tets are inverted."""
+    if unconverged:
+        log.warning("%d of %d steps did not converge (first: step %d); see the report's step_error_indicator",
+                    len(unconverged), steps, unconverged[0])
+    if inverted:
+        log.warning("%d tets are inverted at the end (check the result: the material or the motion is too extreme "
+                    "for this cage; see the report)", inverted)
+
+
 class _StepFailed(Exception):
     pass

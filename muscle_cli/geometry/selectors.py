@@ -13,6 +13,29 @@ import numpy as np
 from muscle_cli.errors import InputError
 
 
+def triangle_barycentric(Q: np.ndarray, A: np.ndarray, B: np.ndarray, C: np.ndarray) -> np.ndarray:
+    """(k,3) float64 barycentric coordinates of points ``Q`` (k,3) m (on, or projected onto, the
+    planes of triangles ``A``, ``B``, ``C`` (k,3) m); rows sum to 1. Degenerate triangles get the
+    coordinates of their nearest corner."""
+    v0, v1, v2 = B - A, C - A, Q - A
+    d00 = np.einsum("ij,ij->i", v0, v0)
+    d01 = np.einsum("ij,ij->i", v0, v1)
+    d11 = np.einsum("ij,ij->i", v1, v1)
+    d20 = np.einsum("ij,ij->i", v2, v0)
+    d21 = np.einsum("ij,ij->i", v2, v1)
+    den = d00 * d11 - d01 * d01
+    ok = den > 1e-30 * np.maximum(d00 * d11, 1e-300)
+    sden = np.where(ok, den, 1.0)
+    b1 = np.where(ok, (d11 * d20 - d01 * d21) / sden, 0.0)
+    b2 = np.where(ok, (d00 * d21 - d01 * d20) / sden, 0.0)
+    out = np.stack([1.0 - b1 - b2, b1, b2], axis=1)
+    if not ok.all():
+        bad = np.flatnonzero(~ok)
+        d = np.stack([np.linalg.norm(Q[bad] - P[bad], axis=1) for P in (A, B, C)], axis=1)
+        out[bad] = np.eye(3)[np.argmin(d, axis=1)]
+    return out
+
+
 def closest_points_on_triangles(P: np.ndarray, A: np.ndarray, B: np.ndarray, C: np.ndarray) -> np.ndarray:
     """Closest point (k,3) m on triangle (A[i], B[i], C[i]) to P[i]; all inputs (k,3) float64 m."""
     ab, ac, ap = B - A, C - A, P - A

@@ -70,6 +70,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit, prange
 
+from muscle_cli.geometry.selectors import triangle_barycentric
+
 # Rigid-part inlier tolerance, relative to the surface's bounding-box diagonal: far above the
 # round-off of a rigid motion written as OBJ text (lossless repr: ~1e-16 relative) and far below
 # any sculpt detail (1e-9 of a 0.35 m arm is 0.35 nm).
@@ -170,29 +172,6 @@ def rigid_part(V1: np.ndarray, V2: np.ndarray, weights: np.ndarray, tol_rel: flo
 
 
 # --- closest points and the falloff --------------------------------------------------------------
-def triangle_barycentric(Q: np.ndarray, A: np.ndarray, B: np.ndarray, C: np.ndarray) -> np.ndarray:
-    """(k,3) float64 barycentric coordinates of points ``Q`` (k,3) m (on, or projected onto, the
-    planes of triangles ``A``, ``B``, ``C`` (k,3) m); rows sum to 1. Degenerate triangles get the
-    coordinates of their nearest corner."""
-    v0, v1, v2 = B - A, C - A, Q - A
-    d00 = np.einsum("ij,ij->i", v0, v0)
-    d01 = np.einsum("ij,ij->i", v0, v1)
-    d11 = np.einsum("ij,ij->i", v1, v1)
-    d20 = np.einsum("ij,ij->i", v2, v0)
-    d21 = np.einsum("ij,ij->i", v2, v1)
-    den = d00 * d11 - d01 * d01
-    ok = den > 1e-30 * np.maximum(d00 * d11, 1e-300)
-    sden = np.where(ok, den, 1.0)
-    b1 = np.where(ok, (d11 * d20 - d01 * d21) / sden, 0.0)
-    b2 = np.where(ok, (d00 * d21 - d01 * d20) / sden, 0.0)
-    out = np.stack([1.0 - b1 - b2, b1, b2], axis=1)
-    if not ok.all():
-        bad = np.flatnonzero(~ok)
-        d = np.stack([np.linalg.norm(Q[bad] - P[bad], axis=1) for P in (A, B, C)], axis=1)
-        out[bad] = np.eye(3)[np.argmin(d, axis=1)]
-    return out
-
-
 def falloff_weights(d: np.ndarray, falloff: float) -> np.ndarray:
     """(n,) float64 in [0, 1]: ``smoothstep(1 - d / falloff)`` for distances ``d`` (n,) m (1 at
     0, 0 from ``falloff`` m on, C1 at both ends); all ones for ``falloff = inf``."""

@@ -76,3 +76,14 @@ def read_cage_file(path: str | Path, units: str = "m"):
 
     check_suffix(path, CAGE_FORMATS, "tet cage")
     return read_cage(path, units)
+
+
+def check_same_mesh(s1, s2, path1, path2, hint: str = "") -> None:
+    """`InputError` unless ObjMeshes ``s1`` (from ``path1``) and ``s2`` (from ``path2``) are two
+    states of one mesh: the same vertex count and the same faces. ``hint`` is added to the
+    expectation in the message (which file is which)."""
+    expected = "expected two states of the same mesh" + (f" ({hint})" if hint else "")
+    if len(s1.vertices) != len(s2.vertices):
+        raise InputError(f"{path2}: has {len(s2.vertices)} vertices but {path1} has {len(s1.vertices)}; {expected}")
+    if not (np.array_equal(s1.face_offsets, s2.face_offsets) and np.array_equal(s1.face_vertices, s2.face_vertices)):
+        raise InputError(f"{path2}: its faces differ from {path1}'s ({s2.n_faces} vs {s1.n_faces} faces); {expected}")

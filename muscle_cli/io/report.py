@@ -46,6 +46,30 @@ def _jsonable(v: Any) -> Any:
     return v
 
 
+def cpu_model() -> str:
+    """The CPU's model name (from /proc/cpuinfo on Linux, else what `platform` knows), for the
+    machine line of benchmark and stability results."""
+    import platform
+
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+class Timings(dict):
+    """Seconds per named phase of a command, summed over repeats: ``t0 = timings.lap("read", t0)``
+    adds the time since ``t0`` to "read" and returns now (the next phase's start)."""
+
+    def lap(self, name: str, t0: float) -> float:
+        t = time.perf_counter()
+        self[name] = self.get(name, 0.0) + (t - t0)
+        return t
+
+
 class Report:
     """Collects a command's figures; ``write`` produces the JSON document."""
 
