@@ -57,6 +57,8 @@ def test_tie_gradient_and_hessian_match_finite_differences():
             term.add(xp, gp, None)
             term.add(xm, gm, None)
             col = ((gp - gm) / (2 * h)).ravel()
+            # the gradient is linear in x for fixed normals: the difference is exact up to
+            # round-off of g (~1e-12 N) over 2h, i.e. ~1e-5 relative to the largest entry
             assert np.max(np.abs(col - Hd[:, 3 * i + a])) < 1e-5 * max(1.0, np.max(np.abs(Hd)))
     # equal and opposite: the ties conserve momentum
     assert np.max(np.abs(g.sum(axis=0))) < 1e-12
@@ -68,6 +70,7 @@ def test_triangle_barycentric_reproduces_points():
     w = rng.uniform(0, 1, (50, 3))
     w /= w.sum(axis=1, keepdims=True)
     Q = w[:, :1] * A + w[:, 1:2] * B + w[:, 2:] * C
+    # random (well-shaped on average) triangles: round-off of the 2x2 normal equations, far below 1e-10
     assert np.max(np.abs(triangle_barycentric(Q, A, B, C) - w)) < 1e-10
 
 
@@ -97,6 +100,7 @@ def test_keyed_sdf_collider_moves_with_the_bone():
     P = np.random.default_rng(0).normal(0, 0.2, (40, 3))
     phi, g = col.phi_grad(P)
     d = P - moved_c
+    # the same analytic sphere seen through one rotation and back: round-off only (1e-14 m, 1e-14)
     assert np.allclose(phi, np.linalg.norm(d, axis=1) - 0.1, atol=1e-14)
     assert np.allclose(g, d / np.linalg.norm(d, axis=1, keepdims=True), atol=1e-14)
     snap = col.snapshot()
