@@ -212,6 +212,35 @@ def test_max_dist(mesh):
     assert np.all(grad[~inn] == 0)
 
 
+def test_seeded_signed_distance_is_signed_distance_whatever_the_seeds(mesh):
+    """The contact's repeated queries: answers bitwise those of `signed_distance` for any seeds
+    (none, random triangles, the previous answers), misses nan, seeds updated to the answers."""
+    V, T, tm, bvh = mesh
+    P = probes(V, 400, seed=21)
+    phi0, g0, _, tri0 = bvh.signed_distance(P)
+    md = float(np.median(np.abs(phi0)))
+    inn = np.abs(phi0) <= md
+    rng = np.random.default_rng(5)
+    seeds_none = np.full(len(P), -1, dtype=np.int64)
+    seeds_rand = rng.integers(0, len(T), len(P)).astype(np.int64)
+    for par in (False, True):
+        prev = None
+        for seeds in (seeds_none.copy(), seeds_rand.copy()):
+            phi, g = bvh.signed_distance_seeded(P, md, seeds, parallel=par)
+            assert np.array_equal(phi[inn], phi0[inn]) and np.array_equal(g[inn], g0[inn])
+            assert np.all(np.isnan(phi[~inn])) and np.all(g[~inn] == 0)
+            # the seed left is the answer's tree position (-1 for a miss)
+            assert np.array_equal(bvh.order[seeds[inn]], tri0[inn]) and np.all(seeds[~inn] == -1)
+            prev = seeds
+        # the previous answers as seeds, points moved a little: still exact
+        P2 = P + 1e-3 * md * rng.standard_normal(P.shape)
+        phi2, g2, _, _ = bvh.signed_distance(P2)
+        phi, g = bvh.signed_distance_seeded(P2, np.inf, prev, parallel=par)
+        assert np.array_equal(phi, phi2) and np.array_equal(g, g2)
+    with pytest.raises(ValueError, match="seeds"):
+        bvh.signed_distance_seeded(P, md, seeds_none[:3])
+
+
 # --- rays ----------------------------------------------------------------------------------------
 def random_rays(V, k, seed=8):
     rng = np.random.default_rng(seed)

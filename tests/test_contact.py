@@ -107,3 +107,78 @@ def test_block_pressed_onto_plane_stays_within_offset():
     # above 0 (no penetration) and within 1 mm under the 2 mm offset (penalty compliance)
     assert z.min() > 0.0 and z.min() < 0.002 and z.max() < 0.0025, (z.min(), z.max())
     assert st.converged and st.inverted == 0
+
+
+def _brute(term, x):
+    """Energy and gradient of the contact term by querying every eligible vertex exactly
+    (the definition the lazy evaluation must reproduce)."""
+    p = np.einsum("kj,kjd->kd", term.w, x[term.nodes])
+    e = 0.0
+    grad = np.zeros_like(x)
+    for ci, col in enumerate(term.colliders):
+        idx = term.facts[ci].elig
+        phi, g = col.phi_grad(p[idx])
+        pen = np.maximum(term.delta - phi, 0.0)
+        e += 0.5 * term.k * float(pen @ pen)
+        f = -term.k * pen[:, None] * g
+        np.add.at(grad, term.nodes[idx].ravel(), (term.w[idx][:, :, None] * f[:, None, :]).reshape(-1, 3))
+    return e, grad
+
+
+def test_lazy_contact_equals_querying_every_vertex():
+    """Over a random walk of a cage against a static BVH surface, a keyed (moving) bone SDF and
+    another body's deforming surface, the contact energy and gradient at every evaluation (step
+    starts and trial points) equal those of querying every render vertex, while only a fraction
+    of the vertices is queried."""
+    import trimesh
+
+    from muscle_cli.fem.colliders import DeformingSurfaceCollider, SDFCollider, SurfaceCollider
+    from muscle_cli.geometry.bvh import BVH
+    from muscle_cli.geometry.sdf import GridSDF
+    from muscle_cli.io.constraints import Key
+
+    X, T = box_tets(4, 4, 4, size=(0.08, 0.08, 0.08))
+    rng = np.random.default_rng(3)
+    tet, w = _embedded(X, T, rng, k=3000)
+    ball = trimesh.creation.icosphere(subdivisions=3, radius=0.03)
+    Vb, Tb = np.asarray(ball.vertices), np.asarray(ball.faces, dtype=np.int64)
+    static = SurfaceCollider(BVH.build(Vb + [0.09, 0.04, 0.04], Tb), Vb + [0.09, 0.04, 0.04])
+    sdf = GridSDF.build(Vb, Tb, 0.002, 0.01)
+    keys = [Key(0.0, np.array([0.04, 0.04, -0.035]), np.array([1.0, 0, 0, 0])),
+            Key(0.3, np.array([0.04, 0.04, 0.0]), np.array([np.cos(0.2), np.sin(0.2), 0, 0]))]
+    bone = SDFCollider(sdf, keys, pivot=np.zeros(3))
+    # another body: the ball's vertices are nodes of the same solve (appended to the cage's)
+    n0 = len(X)
+    other_nodes = np.repeat((n0 + np.arange(len(Vb)))[:, None], 4, axis=1)
+    other_w = np.tile([1.0, 0.0, 0.0, 0.0], (len(Vb), 1))
+    x = np.concatenate([X, Vb + [0.04, -0.03, 0.04]])
+    moving = DeformingSurfaceCollider(other_nodes, other_w, Tb, x)
+    exclude = [None, rng.random(len(tet)) < 0.2, None]    # some vertices never touch the bone
+    term = ContactTerm(T, tet, w, [static, bone, moving], offset=0.002, stiffness=1000.0, exclude=exclude)
+    assert len(term.facts[1].elig) < len(tet)
+    evaluations = 0
+    for step in range(30):
+        t1 = 0.01 * (step + 1)
+        term.begin_step(x, 0.01, t1)
+        for trial in range(3):
+            xt = x.copy()
+            xt[:n0] += rng.normal(scale=4e-4, size=(n0, 3))     # trial points of the step
+            g = np.zeros_like(x)
+            e, _ = term.add(xt, g, None)
+            eb, gb = _brute(term, xt)
+            # the same nonzero terms summed in another order: equal to rounding (1e-12 relative)
+            assert e == pytest.approx(eb, rel=1e-12, abs=1e-300)
+            assert np.max(np.abs(g - gb)) <= 1e-12 * max(np.max(np.abs(gb)), 1e-300)
+            assert term.energy(xt) == pytest.approx(eb, rel=1e-12, abs=1e-300)
+            evaluations += 2
+        # the step taken: the cage jitters and drifts, the other body drifts and breathes (a
+        # surface that stays a surface: random motion of its vertices would tangle it)
+        x = x.copy()
+        x[:n0] += [0.0, 0.0, 0.0008] + rng.normal(scale=3e-4, size=(n0, 3))
+        c = x[n0:].mean(axis=0)
+        x[n0:] = c + [0.0, 0.0006, 0.0] + (x[n0:] - c) * (1.0 + 0.01 * np.sin(step))
+    assert term.active_count > 20                          # the walk does reach all three
+    brute_queries = evaluations * sum(len(f.elig) for f in term.facts)
+    # laziness: about 5 % of the brute-force queries here (74,695 of 1,508,760); 25 % leaves room
+    # for any change of the walk while failing if vertices were queried wholesale
+    assert term.queries < 0.25 * brute_queries, (term.queries, brute_queries)

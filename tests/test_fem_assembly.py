@@ -122,6 +122,13 @@ def test_reduced_system_equals_sliced_full(mesh, as_mask):
     # structure: exactly the sliced full pattern
     S_full = sp.csr_matrix((np.ones(full.nnz), full.indices, full.indptr), shape=full.shape)
     assert red.nnz == S_full[free][:, free].nnz
+    # the reduced data gathered from the full fill: bitwise the reduced fill (the same element
+    # contributions added in the same order)
+    full_data = np.empty(full.nnz)
+    A.fill_csr(full.scatter, H, full_data)
+    red_data = np.empty(red.nnz)
+    A.gather(full_data, A.reduced_entries(full, red), red_data)
+    assert np.array_equal(red_data, A.fill(red, H))
 
 
 def test_add_csr_mass_and_isolated_node():

@@ -197,6 +197,30 @@ def test_hard_nodes_follow_manipulator_exactly():
     assert np.array_equal(s.x[hard], targets(s.t))
 
 
+@pytest.mark.parametrize("newton", [1, 4])
+def test_reusing_the_last_element_evaluation_changes_nothing(newton, monkeypatch):
+    """A step ends by evaluating the element terms at its end state (its energy), which the
+    next step starts from: the trajectory is bitwise that of evaluating them afresh."""
+    X, T = box_tets(4, 1, 1, size=(0.2, 0.05, 0.05))
+    hard = np.flatnonzero(X[:, 0] < 1e-12)
+    tip = np.flatnonzero(X[:, 0] > 0.2 - 1e-12)
+
+    def run():
+        s = _solver(X, T, "stvk", hard=np.concatenate([hard, tip]), dt=0.01, newton=newton, damping_stiffness=0.01,
+                    targets=lambda t: np.concatenate([X[hard], X[tip] + [0.03 * min(t / 0.1, 1.0), 0.01 * t, 0]]))
+        out = [(s.step(), s.x.copy()) for _ in range(15)]
+        return s, out
+
+    s1, a = run()
+    monkeypatch.setattr(Solver, "_keep_elements", lambda self, *args: None)
+    s2, b = run()
+    # with Newton iterations the end energy comes from the last line search instead
+    assert (s1._el_kept is not None) == (newton == 1) and s2._el_kept is None
+    for (st1, x1), (st2, x2) in zip(a, b):
+        assert np.array_equal(x1, x2)
+        assert st1.elastic_energy == st2.elastic_energy and st1.iterations == st2.iterations
+
+
 def test_at_rest_stays_at_rest():
     X, T = box_tets(3, 2, 2, size=(0.2, 0.1, 0.1))
     fixed = np.flatnonzero(X[:, 0] < 1e-12)

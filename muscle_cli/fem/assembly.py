@@ -184,6 +184,27 @@ def build_pattern(tets, n_nodes, fixed_dofs=None):
     return Pattern(indptr, indices, (nd, nd), scatter, dof_map, diag, free, red, n)
 
 
+def reduced_entries(full: Pattern, red: Pattern) -> np.ndarray:
+    """(red.nnz,) int64: the data index in ``full`` of each entry of ``red``, a pattern of the
+    same elements with DOFs eliminated (its rows and columns are the free full DOFs, in order),
+    so ``full_data[map]`` is the reduced matrix's data (`gather`)."""
+    import scipy.sparse as sp
+
+    ids = sp.csr_matrix((np.arange(1, full.nnz + 1, dtype=np.float64), full.indices, full.indptr), shape=full.shape)
+    sub = ids[red.free][:, red.free].tocsr()
+    sub.sort_indices()
+    if not (np.array_equal(sub.indptr, red.indptr) and np.array_equal(sub.indices, red.indices)):
+        raise AssertionError("the reduced pattern is not the free-free block of the full one")
+    return np.ascontiguousarray(sub.data.astype(np.int64) - 1)
+
+
+@njit(cache=True)
+def gather(src, idx, out):
+    """``out[k] = src[idx[k]]`` (CSR data (nnz,) float64 of a reduced pattern from a full one)."""
+    for k in range(idx.shape[0]):
+        out[k] = src[idx[k]]
+
+
 @njit(cache=True)
 def fill_csr(scatter, hess, data):
     """CSR data from element matrices: ``data[:] = 0; data[scatter[e,i,j]] += hess[e,i,j]``

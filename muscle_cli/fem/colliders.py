@@ -12,7 +12,9 @@ inside) and its gradient at query points.
 Optional protocol used by the contact term: ``begin_step(x_n, t1)`` (take the state for the
 step), ``snapshot()`` and ``moved_since(snapshot) -> m`` (an upper bound of how far any collider
 point moved since the snapshot, for the candidate-set cache), ``bounds`` ((3,), (3,)) m and
-``bounded`` (``phi_grad`` accepts ``max_dist``).
+``bounded`` (``phi_grad`` accepts ``max_dist``), ``lipschitz`` (a bound of |grad phi|; 1 when
+absent) and ``query(P, max_dist, seeds) -> (phi, grad)`` (exact where ``|phi| <= max_dist``, nan
+beyond it; ``seeds`` (k,) int64 per-point search hints, updated in place; absent: ``phi_grad``).
 """
 
 from __future__ import annotations
@@ -20,6 +22,20 @@ from __future__ import annotations
 import numpy as np
 
 from muscle_cli.io.constraints import apply_pose, manipulator_pose
+
+
+def grid_lipschitz(sdf) -> float:
+    """A bound of |grad phi| of a grid SDF's trilinear interpolant with its continuation outside
+    the grid (`muscle_cli.geometry.sdf`): each partial derivative is a convex combination of the
+    grid's differences along its axis (L_a = max |difference| / voxel), outside the grid the
+    clamped axes' partials are those of the distance to the box (at most 1 together), so
+    ``|grad phi| <= sqrt(sum_a max(L_a, 1)^2)`` (sqrt 3 for exact distance samples). Anything
+    else with ``value_grad`` (an analytic distance) gives its ``lipschitz`` attribute, or 1."""
+    v = getattr(sdf, "values", None)
+    if v is None:
+        return float(getattr(sdf, "lipschitz", 1.0))
+    la = [float(np.max(np.abs(np.diff(v, axis=a)))) / sdf.voxel for a in range(3)]
+    return float(np.sqrt(sum(max(x, 1.0) ** 2 for x in la)))
 
 
 class SDFCollider:
@@ -39,6 +55,7 @@ class SDFCollider:
         self.R = np.eye(3)
         self.T = np.zeros(3)
         self.bounds = self.rest_bounds
+        self.lipschitz = grid_lipschitz(sdf)
 
     @property
     def moving(self) -> bool:
@@ -89,6 +106,7 @@ class SurfaceCollider:
     search: farther points get phi = +-inf (and gradient 0)."""
 
     bounded = True
+    lipschitz = 1.0   # an exact distance
 
     def __init__(self, bvh, V):
         self.bvh = bvh
@@ -98,6 +116,9 @@ class SurfaceCollider:
         phi, grad, _, _ = self.bvh.signed_distance(P, max_dist=max_dist)
         return phi, grad
 
+    def query(self, P, max_dist, seeds):
+        return self.bvh.signed_distance_seeded(P, max_dist, seeds)
+
 
 class DeformingSurfaceCollider:
     """Another body of the same solve: its render surface, triangles ``T`` (f,3) int64 over
@@ -105,6 +126,7 @@ class DeformingSurfaceCollider:
     ``weights`` (k,4) float64). Refitted to the positions at the start of each step."""
 
     bounded = True
+    lipschitz = 1.0   # an exact distance
 
     def __init__(self, nodes, weights, T, x0):
         from muscle_cli.geometry.bvh import BVH
@@ -140,3 +162,6 @@ class DeformingSurfaceCollider:
     def phi_grad(self, P, max_dist=np.inf):
         phi, grad, _, _ = self.bvh.signed_distance(P, max_dist=max_dist)
         return phi, grad
+
+    def query(self, P, max_dist, seeds):
+        return self.bvh.signed_distance_seeded(P, max_dist, seeds)

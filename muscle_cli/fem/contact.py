@@ -13,11 +13,85 @@ cage node; spreading it by the barycentric weights is the consistent generalisat
 A collider is anything with ``phi_grad(P) -> (phi (k,), grad (k,3))``: a grid SDF for bones
 (static or keyed), a BVH of another muscle's surface (rigid in placement, deforming with the
 solve in simulation); see `muscle_cli.fem.colliders`.
+
+Which vertices are queried (the cost of contact). The energy is the sum over *every* eligible
+render vertex; a vertex is skipped only when it is proven outside the hull. Each vertex keeps
+the last fact known about it, a lower bound ``b`` of ``phi`` at the position ``r`` where it was
+last queried (the exact ``phi``, or the query radius ``R`` when nothing was within it, or the
+distance to the collider's bounding box). ``phi`` is ``lip``-Lipschitz (1 for exact distances,
+the grid's own bound for a trilinear SDF), so at ``p`` it is at least ``b - lip |p - r|``; a
+collider that moves by at most ``m`` lowers every bound by ``lip m``. A vertex is queried only
+when its bound drops to the offset, so each evaluation touches about the vertices near the hull
+(~100 on the sample arm, against 5,000 render vertices) and the result is exactly the full sum.
+Queries are bounded by ``R`` and, for BVH colliders, start from the vertex's previous closest
+triangle; a miss whose sign the bound cannot settle is queried again without a bound.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def _embed(w, nodes, x, out):
+    """out (k,3) m = sum_j w[:, j] x[nodes[:, j]] for weights w (k,4), nodes (k,4) int64, x (n,3) m."""
+    for i in range(w.shape[0]):
+        a, b, c, d = nodes[i, 0], nodes[i, 1], nodes[i, 2], nodes[i, 3]
+        wa, wb, wc, wd = w[i, 0], w[i, 1], w[i, 2], w[i, 3]
+        for k in range(3):
+            out[i, k] = wa * x[a, k] + wb * x[b, k] + wc * x[c, k] + wd * x[d, k]
+
+
+@njit(cache=True)
+def _to_query(P, elig, ref_p, bound, lip, delta, out):
+    """Indices j (into ``elig``, written to ``out``, count returned) of the eligible vertices
+    not proven outside the hull: ``bound[j] - lip |P[elig[j]] - ref_p[j]| > delta`` fails (a nan
+    bound or position is never proven outside)."""
+    n = 0
+    for j in range(elig.shape[0]):
+        i = elig[j]
+        dx = P[i, 0] - ref_p[j, 0]
+        dy = P[i, 1] - ref_p[j, 1]
+        dz = P[i, 2] - ref_p[j, 2]
+        lo = bound[j] - lip * math.sqrt(dx * dx + dy * dy + dz * dz)
+        if not lo > delta:
+            out[n] = j
+            n += 1
+    return n
+
+
+@njit(cache=True)
+def _spread(nodes, w, f, nn, grad, B):
+    """Gradient and Gauss-Newton blocks of the active vertices: ``grad[nodes[i, a]] += w[i, a]
+    f[i]`` (f (a,3) N: dE/dp) and ``B[i]`` (12,12) = ``(w w^T) (x) nn[i]`` (nn (a,3,3) N/m)."""
+    for i in range(nodes.shape[0]):
+        for a in range(4):
+            na = nodes[i, a]
+            for d in range(3):
+                grad[na, d] += w[i, a] * f[i, d]
+        for a in range(4):
+            for b in range(4):
+                wab = w[i, a] * w[i, b]
+                for r in range(3):
+                    for c in range(3):
+                        B[i, 3 * a + r, 3 * b + c] = wab * nn[i, r, c]
+
+
+class _Facts:
+    """Per collider: the eligible vertices and what is known about each (see the module doc)."""
+
+    def __init__(self, elig: np.ndarray, lip: float):
+        self.elig = elig                          # (e,) int64 render vertex ids
+        self.lip = float(lip)
+        self.bound = np.full(len(elig), np.nan)   # lower bound of phi at ref_p (nan: nothing known)
+        self.ref_p = np.zeros((len(elig), 3))
+        self.seed = np.full(len(elig), -1, dtype=np.int64)   # BVH: the previous closest triangle
+        self.nstart = np.zeros((len(elig), 3))    # damping: the normal at the step's start
+        self.nvalid = np.zeros(len(elig), dtype=bool)
+        self.known = False                        # bounds set (`ContactTerm._first_bounds`)
 
 
 class ContactTerm:
@@ -25,9 +99,11 @@ class ContactTerm:
 
     embed_tet (k,) int64 and embed_weights (k,4) float64 place the render vertices in the cage
     (the cage's tets (m,4) int64); ``offset`` delta in m, ``stiffness`` k in N/m, ``damping`` c
-    in s; ``margin`` (m): vertices farther than offset + margin from every collider at the start
-    of an iteration are skipped until the next one (they cannot reach the hull within a step
-    whose motion is below the margin; the solver's steps are far smaller).
+    in s; ``margin`` (m): queries look for the surface within offset + margin (farther vertices
+    learn only that they are that far, which keeps them unqueried until they have moved
+    about a margin). ``exclude``: per collider (or one for all) a (k,) bool mask of render
+    vertices that never collide with it (e.g. at attachments: a tendon glued to the bone it
+    inserts on must not be pushed off it).
     """
 
     name = "contact"
@@ -38,7 +114,7 @@ class ContactTerm:
         self.tets = np.ascontiguousarray(tets, dtype=np.int64)
         self.etet = np.ascontiguousarray(embed_tet, dtype=np.int64)
         self.w = np.ascontiguousarray(embed_weights, dtype=np.float64)
-        self.nodes = self.tets[self.etet]            # (k,4) cage nodes of each render vertex
+        self.nodes = np.ascontiguousarray(self.tets[self.etet])   # (k,4) cage nodes of each render vertex
         self.colliders = list(colliders)
         self.names = list(names) if names is not None else [f"collider{i}" for i in range(len(self.colliders))]
         self.delta = float(offset)
@@ -46,119 +122,151 @@ class ContactTerm:
         self.c = float(damping)
         self.h = float(h)
         self.margin = 5.0 * self.delta + 1e-3 if margin is None else float(margin)
-        # render vertices that never collide with a collider (e.g. at attachments to bones: a
-        # tendon glued to the bone it inserts on must not be pushed off it)
         ex = exclude if isinstance(exclude, (list, tuple)) else [exclude] * len(self.colliders)
-        everyone = np.arange(len(self.etet))
-        self.eligible = [everyone if e is None else np.flatnonzero(~np.asarray(e, dtype=bool)) for e in ex]
-        self.cand: list[np.ndarray] = [np.zeros(0, dtype=np.int64) for _ in self.colliders]
-        self.n_fixed: list[np.ndarray] = [np.zeros((0, 3)) for _ in self.colliders]
+        everyone = np.arange(len(self.etet), dtype=np.int64)
+        self.facts = [_Facts(everyone if e is None else np.flatnonzero(~np.asarray(e, dtype=bool)).astype(np.int64),
+                             getattr(col, "lipschitz", 1.0)) for e, col in zip(ex, self.colliders)]
+        self._snap = [None] * len(self.colliders)
+        self._qbuf = np.empty(len(self.etet), dtype=np.int64)
+        self._P = np.empty((len(self.etet), 3))
         self.p_start = None
-        self.p_ref = None          # per collider: embedding nodes' positions when its candidates were last built
         self.started = False
-        self.emb_nodes = np.unique(self.nodes)
-        # bound of a render vertex's motion per unit of node motion (> 1 for extrapolated ones)
-        self.w_abs = float(np.abs(self.w).sum(axis=1).max()) if len(self.w) else 0.0
-        self.snap = None           # per collider: its state then (moving colliders)
-        self.refreshes = 0
+        self.queries = 0           # vertex queries so far (all colliders)
         self.active_count = 0
 
     def points(self, x: np.ndarray, idx=None) -> np.ndarray:
-        """(k,3) m: render vertex positions for cage positions x (n,3)."""
+        """(k,3) m: render vertex positions for cage positions x (n,3) m (those of ``idx`` only)."""
+        x = np.ascontiguousarray(x, dtype=np.float64)
         if idx is None:
-            return np.einsum("kj,kjd->kd", self.w, x[self.nodes])
-        return np.einsum("kj,kjd->kd", self.w[idx], x[self.nodes[idx]])
+            out = np.empty((len(self.etet), 3))
+            _embed(self.w, self.nodes, x, out)
+            return out
+        out = np.empty((len(idx), 3))
+        _embed(np.ascontiguousarray(self.w[idx]), np.ascontiguousarray(self.nodes[idx]), x, out)
+        return out
 
     def begin_step(self, x_n: np.ndarray, h: float, t1: float | None = None) -> None:
-        """Candidate vertices per collider: those within offset + margin when its candidate set
-        was last built; it is rebuilt once the vertices and the collider together have moved
-        half a margin since then (phi is 1-Lipschitz, so a non-candidate is still more than
-        offset + margin/2 away, and the other half margin covers the motion within the step; the
-        solver's steps move far less than the default 5 offsets + 1 mm). The vertices' motion is
-        bounded without computing them: ``|dp| <= sum_j |w_j| max_j |dx_j|`` over the cage nodes
-        that carry them. Moving colliders (a keyed bone, another muscle of the same solve) take
-        their state for the step first (``begin_step(x_n, t1)``) and bound their own motion
-        (``moved_since(snapshot)``, m). With damping, the contact normals of the candidates at
-        x_n (held for the step)."""
+        """Moving colliders (a keyed bone, another muscle of the same solve) take their state
+        for the step (``begin_step(x_n, t1)``); what they moved since the last step
+        (``moved_since(snapshot)``, m, an upper bound over the collider) lowers every vertex's
+        bound. With damping, the step's start positions (the normals there are taken when a
+        vertex first needs one)."""
         self.h = float(h)
-        for col in self.colliders:
+        for ci, col in enumerate(self.colliders):
             if hasattr(col, "begin_step"):
                 col.begin_step(x_n, t1)
-        r = self.delta + self.margin
-        if self.p_ref is None:
-            self.p_ref = [None] * len(self.colliders)
-            self.p_vert = [None] * len(self.colliders)
-            self.snap = [None] * len(self.colliders)
-        p = None
-        xe = x_n[self.emb_nodes]
-        for ci, col in enumerate(self.colliders):
-            ref = self.p_ref[ci]
-            if ref is None:
-                moved = np.inf
-            else:
-                d = xe - ref
-                moved = self.w_abs * float(np.sqrt(np.max(np.einsum("ij,ij->i", d, d)))) if len(d) else 0.0
-                if hasattr(col, "moved_since"):
-                    moved += col.moved_since(self.snap[ci])
-            if moved <= 0.5 * self.margin:
-                continue
-            if p is None:
-                p = self.points(x_n)
-            if ref is not None:  # the bound says maybe: measure the vertices' motion exactly
-                d = p - self.p_vert[ci]
-                exact = float(np.sqrt(np.max(np.einsum("ij,ij->i", d, d)))) if len(d) else 0.0
-                if hasattr(col, "moved_since"):
-                    exact += col.moved_since(self.snap[ci])
-                if exact <= 0.5 * self.margin:
-                    continue
-            pre = self.eligible[ci]
-            box = getattr(col, "bounds", None)
-            if box is not None:  # cheap broad phase: only vertices near the collider's box
-                lo, hi = box
-                pre = pre[np.all((p[pre] >= lo - r) & (p[pre] <= hi + r), axis=1)]
-            if not len(pre):
-                phi = np.zeros(0)
-            elif getattr(col, "bounded", False):  # a BVH prunes everything farther than r
-                phi, _ = col.phi_grad(p[pre], max_dist=r)
-            else:
-                phi, _ = col.phi_grad(p[pre])
-            self.cand[ci] = pre[phi < r]
-            self.p_ref[ci] = xe
-            self.p_vert[ci] = p
-            self.snap[ci] = col.snapshot() if hasattr(col, "snapshot") else None
-            self.refreshes += 1
+            if hasattr(col, "moved_since"):
+                if self._snap[ci] is not None:
+                    m = float(col.moved_since(self._snap[ci]))
+                    if m > 0.0:
+                        f = self.facts[ci]
+                        f.bound -= f.lip * m
+                self._snap[ci] = col.snapshot()
         self.started = True
-        if self.c:  # the damping's normals and start positions (unused without damping)
-            self.p_start = self.points(x_n) if p is None else p
-            for ci, col in enumerate(self.colliders):
-                idx = self.cand[ci]
-                self.n_fixed[ci] = col.phi_grad(self.p_start[idx])[1] if len(idx) else np.zeros((0, 3))
+        if self.c:
+            self.p_start = self.points(x_n)
+            for f in self.facts:
+                f.nvalid[:] = False
 
     def begin_iteration(self, x: np.ndarray, t: float) -> None:
-        """Nothing changes within a step: the candidates and the damping normals are fixed at
-        its start, so the contact energy is one fixed function per step and Newton converges on
-        it (per-iteration normals made the energy move under the line search and stalled
-        convergence on the sample arm: 35 of 75 steps unconverged against 0)."""
+        """Nothing changes within a step (the damping normals are those at its start), so the
+        contact energy is one fixed function per step and Newton converges on it."""
         if not self.started:
             self.begin_step(x, self.h)
 
-    def _per_collider(self, x):
-        for ci, col in enumerate(self.colliders):
-            idx = self.cand[ci]
-            if len(idx) == 0:
+    # -- which vertices are inside the hull ---------------------------------------------------
+    def _first_bounds(self, ci: int, P: np.ndarray) -> None:
+        """Before any query: the distance to the collider's bounding box bounds phi from below
+        for the vertices outside the box (nothing is known inside it)."""
+        f = self.facts[ci]
+        box = getattr(self.colliders[ci], "bounds", None)
+        Pe = P[f.elig]
+        f.ref_p[:] = Pe
+        if box is None:
+            f.bound[:] = -np.inf
+            return
+        lo, hi = (np.asarray(b, dtype=np.float64) for b in box)
+        out = np.maximum(np.maximum(lo - Pe, Pe - hi), 0.0)
+        d = np.sqrt(np.einsum("ij,ij->i", out, out))
+        f.bound[:] = np.where(d > 0.0, d, -np.inf)
+
+    def _query(self, ci: int, j: np.ndarray, Pq: np.ndarray):
+        """phi (q,), grad (q,3) of the vertices ``facts[ci].elig[j]`` at Pq (q,3), exact; their
+        facts are updated."""
+        col = self.colliders[ci]
+        f = self.facts[ci]
+        R = self.delta + self.margin
+        self.queries += len(j)
+        q = getattr(col, "query", None)
+        if q is None:
+            phi, g = col.phi_grad(Pq)
+            f.bound[j] = phi
+            f.ref_p[j] = Pq
+            return phi, g
+        seeds = f.seed[j]
+        phi, g = q(Pq, R, seeds)
+        f.seed[j] = seeds
+        miss = np.isnan(phi)
+        bound = phi.copy()
+        if miss.any():
+            # nothing within R: phi > R or phi < -R; the old bound settles which when it says
+            # phi > -R (else an unbounded query, which always finds the surface)
+            jm = j[miss]
+            d = Pq[miss] - f.ref_p[jm]
+            lo = f.bound[jm] - f.lip * np.sqrt(np.einsum("ij,ij->i", d, d))
+            out = lo > -R
+            bound[np.flatnonzero(miss)[out]] = R
+            phi[np.flatnonzero(miss)[out]] = np.inf
+            unk = np.flatnonzero(miss)[~out]
+            if len(unk):
+                pu, gu = col.phi_grad(Pq[unk])
+                phi[unk] = pu
+                g[unk] = gu
+                bound[unk] = pu
+        f.bound[j] = bound
+        f.ref_p[j] = Pq
+        return phi, g
+
+    def _inside(self, x):
+        """Per collider with vertices inside the hull at x (n,3) m: (collider index, vertex ids
+        (a,), positions (a,3) m, phi (a,) m, grad (a,3)); every other eligible vertex is proven
+        outside. Positions that are not finite always count as inside (their energy is nan)."""
+        P = self._P
+        _embed(self.w, self.nodes, np.ascontiguousarray(x, dtype=np.float64), P)
+        for ci in range(len(self.colliders)):
+            f = self.facts[ci]
+            if not len(f.elig):
                 continue
-            p = self.points(x, idx)
-            phi, g = col.phi_grad(p)
-            yield ci, idx, p, phi, g
+            if not f.known:
+                self._first_bounds(ci, P)
+                f.known = True
+            nq = _to_query(P, f.elig, f.ref_p, f.bound, f.lip, self.delta, self._qbuf)
+            if nq == 0:
+                continue
+            j = self._qbuf[:nq].copy()
+            Pq = P[f.elig[j]]
+            phi, g = self._query(ci, j, Pq)
+            act = ~(phi >= self.delta)
+            if act.any():
+                yield ci, j[act], Pq[act], phi[act], g[act]
+
+    def _start_normals(self, ci: int, j: np.ndarray) -> np.ndarray:
+        """(a,3): the collider's normals at the step's start positions of vertices elig[j]."""
+        f = self.facts[ci]
+        need = j[~f.nvalid[j]]
+        if len(need):
+            f.nstart[need] = self.colliders[ci].phi_grad(self.p_start[f.elig[need]])[1]
+            f.nvalid[need] = True
+        return f.nstart[j]
 
     def energy(self, x: np.ndarray) -> float:
         e = 0.0
-        for ci, idx, p, phi, g in self._per_collider(x):
-            pen = np.maximum(self.delta - phi, 0.0)
+        for ci, j, p, phi, g in self._inside(x):
+            pen = self.delta - phi
             e += 0.5 * self.k * float(pen @ pen)
             if self.c:
-                act = pen > 0
-                d = np.einsum("ij,ij->i", p[act] - self.p_start[idx[act]], self.n_fixed[ci][act])
+                nf = self._start_normals(ci, j)
+                d = np.einsum("ij,ij->i", p - self.p_start[self.facts[ci].elig[j]], nf)
                 e += 0.5 * self.k * self.c / self.h * float(d @ d)
         return e
 
@@ -166,30 +274,23 @@ class ContactTerm:
         e = 0.0
         blocks = []
         active = 0
-        for ci, idx, p, phi, g in self._per_collider(x):
+        for ci, j, p, phi, g in self._inside(x):
+            ia = self.facts[ci].elig[j]
             pen = self.delta - phi
-            act = pen > 0
-            if not act.any():
-                continue
-            ia = idx[act]
-            pa, ga, pen_a = p[act], g[act], pen[act]
             active += len(ia)
-            e += 0.5 * self.k * float(pen_a @ pen_a)
-            f = -self.k * pen_a[:, None] * ga                   # dE/dp
-            coef = np.full(len(ia), self.k)
-            if self.c:
-                nf = self.n_fixed[ci][act]
-                d = np.einsum("ij,ij->i", pa - self.p_start[ia], nf)
-                e += 0.5 * self.k * self.c / self.h * float(d @ d)
-                f += (self.k * self.c / self.h * d)[:, None] * nf
-            w = self.w[ia]
-            np.add.at(grad, self.nodes[ia].ravel(), (w[:, :, None] * f[:, None, :]).reshape(-1, 3))
+            e += 0.5 * self.k * float(pen @ pen)
+            f = -self.k * pen[:, None] * g                     # dE/dp
             # Gauss-Newton blocks: k (w w^T) (x) (n n^T) (+ damping k c/h (w w^T) (x) (n_f n_f^T))
-            nn = coef[:, None, None] * np.einsum("ki,kj->kij", ga, ga)
+            nn = self.k * (g[:, :, None] * g[:, None, :])
             if self.c:
-                nf = self.n_fixed[ci][act]
-                nn += (self.k * self.c / self.h) * np.einsum("ki,kj->kij", nf, nf)
-            B = np.einsum("ka,kb,kij->kaibj", w, w, nn).reshape(-1, 12, 12)
+                nf = self._start_normals(ci, j)
+                d = np.einsum("ij,ij->i", p - self.p_start[ia], nf)
+                kc = self.k * self.c / self.h
+                e += 0.5 * kc * float(d @ d)
+                f += (kc * d)[:, None] * nf
+                nn += kc * (nf[:, :, None] * nf[:, None, :])
+            B = np.empty((len(ia), 12, 12))
+            _spread(np.ascontiguousarray(self.nodes[ia]), np.ascontiguousarray(self.w[ia]), f, nn, grad, B)
             blocks.append((self.etet[ia], B))
         self.active_count = active
         return e, blocks

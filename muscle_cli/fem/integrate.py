@@ -241,6 +241,9 @@ class Solver:
         self._Kn_full = np.empty(self.full.nnz)
         self._Kn_red = np.empty(self.red.nnz)
         self._H = np.empty(self.red.nnz)
+        self._Kn = A.to_csr(self.full, self._Kn_full)   # shares _Kn_full: refilled in place
+        self._red_from_full = A.reduced_entries(self.full, self.red)
+        self._el_kept = None
         self.phase = {"elements": 0.0, "assembly": 0.0, "solve": 0.0, "terms": 0.0}
 
     # -- helpers -------------------------------------------------------------------------
@@ -256,6 +259,13 @@ class Solver:
         return g.activation(t) if callable(g.activation) else g.activation
 
     def _elements(self, x, t, want_h, project):
+        """Element energies, gradients (and Hessians) at x (n,3) m into the work arrays; skipped
+        when they already hold that evaluation (`_keep_elements`)."""
+        kept = self._el_kept
+        if (kept is not None and (kept[1] or not want_h) and kept[2] == project
+                and (kept[3] == t or self._constant_activation()) and np.array_equal(kept[0], x)):
+            return
+        self._el_kept = None
         t0 = time.perf_counter()
         for g in self.groups:
             sl = slice(g.lo, g.hi)
@@ -265,7 +275,16 @@ class Solver:
                             parallel=self.parallel, out=out)
         self.phase["elements"] += time.perf_counter() - t0
 
+    def _keep_elements(self, x, t, want_h, project) -> None:
+        """Say the work arrays hold the element terms at (x, t); a later `_elements` at the
+        same positions and settings, at a time with the same activations, reuses them."""
+        self._el_kept = (x.copy(), want_h, project, t)
+
+    def _constant_activation(self) -> bool:
+        return not any(callable(g.activation) for g in self.groups)
+
     def _elastic_energy(self, x, t) -> float:
+        self._el_kept = None        # writes the energies of the work arrays
         t0 = time.perf_counter()
         e = 0.0
         for g in self.groups:
@@ -317,7 +336,7 @@ class Solver:
             dn = x - ctx["x_n"]
             if self.opts.damping_mass:
                 g += self.opts.damping_mass / h * self._mass_times(dn)
-            if self.opts.damping_stiffness:
+            if self.opts.damping_stiffness and x is not ctx["x_n"]:   # at x_n, dn = 0
                 g += self.opts.damping_stiffness / h * (ctx["Kn"] @ dn.ravel()).reshape(-1, 3)
         t0 = time.perf_counter()
         nb = np.zeros((self.n, 3, 3)) if self._node_terms else None
@@ -331,9 +350,11 @@ class Solver:
     def _assemble(self, H, nb, tet_blocks, ctx, first: bool):
         """Reduced Newton matrix data into H: elastic K(x) (+ lagged damping, mass, blocks)."""
         t0 = time.perf_counter()
-        A.fill_csr(self._red_scatter_el, self._hess_e, H)
-        if first:
+        if first:   # K_n was just filled in full: its free-free entries, bitwise what a fill gives
+            A.gather(self._Kn_full, self._red_from_full, H)
             self._Kn_red[:] = H
+        else:
+            A.fill_csr(self._red_scatter_el, self._hess_e, H)
         h = ctx["h"]
         if not self.opts.quasistatic:
             cM = 1.0 / (h * h) + self.opts.damping_mass / h
@@ -374,7 +395,7 @@ class Solver:
         self._elements(x_n, t1, True, self.project)
         t0 = time.perf_counter()
         A.fill_csr(self._full_scatter_el, self._hess_e, self._Kn_full)
-        ctx["Kn"] = A.to_csr(self.full, self._Kn_full)
+        ctx["Kn"] = self._Kn
         self.phase["assembly"] += time.perf_counter() - t0
         g, nb, tb = self._gradient_and_blocks(x_n, ctx)
         self._assemble(self._H, nb, tb, ctx, first=True)
@@ -544,7 +565,16 @@ class Solver:
         self.t = t1
         ke = 0.5 * float(np.sum(self.v * self._mass_times(self.v)))
         last = getattr(self, "_last_elastic", None)
-        pe = last[1] if last is not None and last[0] is x else self._elastic_energy(self.x, self.t)
+        if last is not None and last[0] is x:
+            pe = last[1]
+        elif self._constant_activation():
+            # the next step starts with the element terms here (its activations are the same):
+            # evaluate them once, Hessians included, and take the energy from them
+            self._elements(self.x, self.t, True, self.project)
+            self._keep_elements(self.x, self.t, True, self.project)
+            pe = float(self._psi.sum())
+        else:
+            pe = self._elastic_energy(self.x, self.t)
         return StepStats(time=self.t, iterations=info["iterations"], converged=info["converged"],
                          step_norm=info["step_norm"], residual=info["residual"],
                          energy=info["energy"], elastic_energy=pe, kinetic_energy=ke,

@@ -745,6 +745,59 @@ def _sign_parallel(P, Q, D, TRI, FEAT, T, tri_edge, fn, en, vn, zero, PHI, G):
 
 
 @njit(cache=True, error_model="numpy")
+def _signed_seeded_chunk(c0, c1, P, bound, SEED, tv, tbox, order, left, right, start, count, box, slack, depth,
+                         T, tri_edge, fn, en, vn, zero, PHI, G):
+    """Signed distance of points c0..c1, each search started from its own ``SEED`` (a tree
+    position, or -1) and bounded by ``bound``; ``SEED`` is overwritten with the answer's tree
+    position (-1 for a miss). Misses: ``PHI`` nan (the sign is unknown), ``G`` 0."""
+    stack = np.empty(2 * depth + 4, np.int64)
+    sdist = np.empty(2 * depth + 4)
+    for i in range(c0, c1):
+        px, py, pz = P[i, 0], P[i, 1], P[i, 2]
+        qx, qy, qz, d2, f, feat, pos = _closest_one(px, py, pz, bound, SEED[i], tv, tbox, order, left, right,
+                                                    start, count, box, slack, stack, sdist)
+        SEED[i] = pos
+        if f < 0:
+            PHI[i] = np.nan
+            G[i, 0] = 0.0
+            G[i, 1] = 0.0
+            G[i, 2] = 0.0
+            continue
+        nx, ny, nz = _feature_normal(f, feat, T, tri_edge, fn, en, vn)
+        rx = px - qx
+        ry = py - qy
+        rz = pz - qz
+        d = math.sqrt(d2)
+        s = 1.0 if rx * nx + ry * ny + rz * nz >= 0.0 else -1.0
+        PHI[i] = s * d
+        if d > zero:
+            G[i, 0] = s * rx / d
+            G[i, 1] = s * ry / d
+            G[i, 2] = s * rz / d
+        else:
+            G[i, 0] = nx
+            G[i, 1] = ny
+            G[i, 2] = nz
+
+
+@njit(cache=True)
+def _signed_seeded_serial(P, bound, SEED, tv, tbox, order, left, right, start, count, box, slack, depth,
+                          T, tri_edge, fn, en, vn, zero, PHI, G):
+    _signed_seeded_chunk(0, P.shape[0], P, bound, SEED, tv, tbox, order, left, right, start, count, box, slack,
+                         depth, T, tri_edge, fn, en, vn, zero, PHI, G)
+
+
+@njit(cache=True, parallel=True)
+def _signed_seeded_parallel(P, bound, SEED, tv, tbox, order, left, right, start, count, box, slack, depth,
+                            T, tri_edge, fn, en, vn, zero, PHI, G):
+    k = P.shape[0]
+    nch = (k + CHUNK - 1) // CHUNK
+    for ch in prange(nch):
+        _signed_seeded_chunk(ch * CHUNK, min(k, (ch + 1) * CHUNK), P, bound, SEED, tv, tbox, order, left, right,
+                             start, count, box, slack, depth, T, tri_edge, fn, en, vn, zero, PHI, G)
+
+
+@njit(cache=True, error_model="numpy")
 def _winding_chunk(c0, c1, P, V, tv, order, left, right, start, count, box, bptr, bedge, depth, W):
     stack = np.empty(2 * depth + 4, np.int64)
     for i in range(c0, c1):
@@ -1002,6 +1055,28 @@ class BVH:
             w = self.winding_number(P[miss], parallel=par)
             PHI[miss] = np.where(w > 0.5, -np.inf, np.where(np.isnan(w), np.nan, np.inf))  # nan: a nan point
         return PHI, G, Q, TRI
+
+    def signed_distance_seeded(self, P, max_dist, seeds, parallel=None):
+        """`signed_distance` for repeated queries of the same points as they move (contact):
+        each point's search starts from its own previous answer, ``seeds`` (k,) int64 (tree
+        positions as returned here, or -1), which is updated in place. The answers equal
+        `signed_distance`'s bitwise; only the work changes. Returns ``phi`` (k,) float64 m
+        and ``grad`` (k,3) float64; points with no triangle within ``max_dist`` m get ``phi``
+        nan (no winding number is computed: the caller decides what a miss means) and
+        ``grad`` 0."""
+        P = _points(P)
+        k = len(P)
+        if seeds.shape != (k,) or seeds.dtype != np.int64:
+            raise ValueError(f"seeds: expected ({k},) int64, got {seeds.shape} {seeds.dtype}")
+        md = float(max_dist)
+        if not md >= 0.0:
+            raise ValueError(f"max_dist must be >= 0, got {max_dist}")
+        PHI = np.empty(k)
+        G = np.empty((k, 3))
+        fn = _signed_seeded_parallel if self._par(k, parallel) else _signed_seeded_serial
+        fn(P, md, seeds, *self._args(), self.slack, self.depth, self.T, self.tri_edge, self.fn, self.en, self.vn,
+           self.zero, PHI, G)
+        return PHI, G
 
     def ray_first_hit(self, O, D, tmax=1.0, parallel=None):
         """First hit of the rays ``O + t D`` (``O``, ``D`` (k,3) float m; D need not be unit, t is
