@@ -46,10 +46,11 @@ def _embed(w, nodes, x, out):
 
 
 @njit(cache=True)
-def _to_query(P, elig, ref_p, bound, lip, delta, out):
-    """Indices j (into ``elig``, written to ``out``, count returned) of the eligible vertices
-    not proven outside the hull: ``bound[j] - lip |P[elig[j]] - ref_p[j]| > delta`` fails (a nan
-    bound or position is never proven outside)."""
+def _gather_queries(P, elig, ref_p, bound, seed, lip, delta, J, PQ, SQ):
+    """The eligible vertices not proven outside the hull, ``bound[j] - lip |P[elig[j]] -
+    ref_p[j]| > delta`` failing (a nan bound or position is never proven outside): their
+    indices j into ``elig`` to ``J``, positions to ``PQ`` (.,3), seeds to ``SQ``; returns how
+    many."""
     n = 0
     for j in range(elig.shape[0]):
         i = elig[j]
@@ -58,26 +59,98 @@ def _to_query(P, elig, ref_p, bound, lip, delta, out):
         dz = P[i, 2] - ref_p[j, 2]
         lo = bound[j] - lip * math.sqrt(dx * dx + dy * dy + dz * dz)
         if not lo > delta:
-            out[n] = j
+            J[n] = j
+            PQ[n, 0] = P[i, 0]
+            PQ[n, 1] = P[i, 1]
+            PQ[n, 2] = P[i, 2]
+            SQ[n] = seed[j]
             n += 1
     return n
 
 
 @njit(cache=True)
-def _spread(nodes, w, f, nn, grad, B):
-    """Gradient and Gauss-Newton blocks of the active vertices: ``grad[nodes[i, a]] += w[i, a]
-    f[i]`` (f (a,3) N: dE/dp) and ``B[i]`` (12,12) = ``(w w^T) (x) nn[i]`` (nn (a,3,3) N/m)."""
-    for i in range(nodes.shape[0]):
-        for a in range(4):
-            na = nodes[i, a]
-            for d in range(3):
-                grad[na, d] += w[i, a] * f[i, d]
-        for a in range(4):
-            for b in range(4):
-                wab = w[i, a] * w[i, b]
-                for r in range(3):
-                    for c in range(3):
-                        B[i, 3 * a + r, 3 * b + c] = wab * nn[i, r, c]
+def _record(J, PQ, PHI, SQ, lip, R, bound, ref_p, seed, UNK):
+    """Facts from the answers of queried vertices ``J`` at ``PQ`` (phi ``PHI``, nan for
+    nothing within ``R``; new seeds ``SQ``). A miss is outside (phi > R) when the old bound
+    says phi > -R: its bound becomes R and its ``PHI`` inf; else it goes to ``UNK`` (indices
+    into J, count returned) for an unbounded query, which always finds the surface."""
+    nu = 0
+    for n in range(J.shape[0]):
+        j = J[n]
+        seed[j] = SQ[n]
+        phi = PHI[n]
+        if phi != phi:
+            dx = PQ[n, 0] - ref_p[j, 0]
+            dy = PQ[n, 1] - ref_p[j, 1]
+            dz = PQ[n, 2] - ref_p[j, 2]
+            lo = bound[j] - lip * math.sqrt(dx * dx + dy * dy + dz * dz)
+            if lo > -R:
+                bound[j] = R
+                PHI[n] = np.inf
+            else:
+                UNK[nu] = n
+                nu += 1
+        else:
+            bound[j] = phi
+        ref_p[j, 0] = PQ[n, 0]
+        ref_p[j, 1] = PQ[n, 1]
+        ref_p[j, 2] = PQ[n, 2]
+    return nu
+
+
+@njit(cache=True)
+def _actives(PHI, delta, A):
+    """Indices n with PHI[n] < delta (or nan) to ``A``; returns how many."""
+    na = 0
+    for n in range(PHI.shape[0]):
+        if not PHI[n] >= delta:
+            A[na] = n
+            na += 1
+    return na
+
+
+@njit(cache=True)
+def _energy_and_spread(A, PQ, PHI, G, ids, nodes, w, k, delta, kc, NF, PS, want, grad, B):
+    """Energy (J) of the active vertices (``A``: indices into the query arrays; ``ids`` their
+    render vertex ids) and, when ``want``: their gradient spread to the cage nodes (``grad``
+    (n,3) N) and Gauss-Newton blocks ``B`` (a,12,12): ``f = -k pen n (+ kc d n_f)``,
+    ``B = (w w^T) (x) (k n n^T (+ kc n_f n_f^T))``; damping (``kc`` > 0) with the start
+    normals ``NF`` (a,3) and start positions ``PS`` (a,3)."""
+    e = 0.0
+    for a in range(A.shape[0]):
+        n = A[a]
+        i = ids[a]
+        pen = delta - PHI[n]
+        e += 0.5 * k * (pen * pen)
+        dd = 0.0
+        if kc != 0.0:
+            dd = ((PQ[n, 0] - PS[a, 0]) * NF[a, 0] + (PQ[n, 1] - PS[a, 1]) * NF[a, 1]
+                  + (PQ[n, 2] - PS[a, 2]) * NF[a, 2])
+            e += 0.5 * kc * (dd * dd)
+        if not want:
+            continue
+        f0 = -k * pen * G[n, 0]
+        f1 = -k * pen * G[n, 1]
+        f2 = -k * pen * G[n, 2]
+        if kc != 0.0:
+            f0 += kc * dd * NF[a, 0]
+            f1 += kc * dd * NF[a, 1]
+            f2 += kc * dd * NF[a, 2]
+        for q in range(4):
+            nq = nodes[i, q]
+            wq = w[i, q]
+            grad[nq, 0] += wq * f0
+            grad[nq, 1] += wq * f1
+            grad[nq, 2] += wq * f2
+        for r in range(3):
+            for c in range(3):
+                v = k * (G[n, r] * G[n, c])
+                if kc != 0.0:
+                    v += kc * (NF[a, r] * NF[a, c])
+                for qa in range(4):
+                    for qb in range(4):
+                        B[a, 3 * qa + r, 3 * qb + c] = (w[i, qa] * w[i, qb]) * v
+    return e
 
 
 class _Facts:
@@ -92,6 +165,12 @@ class _Facts:
         self.nstart = np.zeros((len(elig), 3))    # damping: the normal at the step's start
         self.nvalid = np.zeros(len(elig), dtype=bool)
         self.known = False                        # bounds set (`ContactTerm._first_bounds`)
+        # query work arrays
+        self.J = np.empty(len(elig), dtype=np.int64)
+        self.PQ = np.empty((len(elig), 3))
+        self.SQ = np.empty(len(elig), dtype=np.int64)
+        self.UNK = np.empty(len(elig), dtype=np.int64)
+        self.A = np.empty(len(elig), dtype=np.int64)
 
 
 class ContactTerm:
@@ -127,8 +206,8 @@ class ContactTerm:
         self.facts = [_Facts(everyone if e is None else np.flatnonzero(~np.asarray(e, dtype=bool)).astype(np.int64),
                              getattr(col, "lipschitz", 1.0)) for e, col in zip(ex, self.colliders)]
         self._snap = [None] * len(self.colliders)
-        self._qbuf = np.empty(len(self.etet), dtype=np.int64)
         self._P = np.empty((len(self.etet), 3))
+        self._none3 = np.zeros((0, 3))
         self.p_start = None
         self.started = False
         self.queries = 0           # vertex queries so far (all colliders)
@@ -190,47 +269,36 @@ class ContactTerm:
         d = np.sqrt(np.einsum("ij,ij->i", out, out))
         f.bound[:] = np.where(d > 0.0, d, -np.inf)
 
-    def _query(self, ci: int, j: np.ndarray, Pq: np.ndarray):
-        """phi (q,), grad (q,3) of the vertices ``facts[ci].elig[j]`` at Pq (q,3), exact; their
-        facts are updated."""
+    def _query(self, ci: int, nq: int):
+        """phi (q,), grad (q,3) at the gathered positions ``PQ[:nq]`` of the vertices
+        ``elig[J[:nq]]``, exact below the query radius (inf beyond, where the facts prove the
+        vertex outside); their facts are updated."""
         col = self.colliders[ci]
         f = self.facts[ci]
         R = self.delta + self.margin
-        self.queries += len(j)
+        self.queries += nq
+        J, PQ, SQ = f.J[:nq], f.PQ[:nq], f.SQ[:nq]
         q = getattr(col, "query", None)
         if q is None:
-            phi, g = col.phi_grad(Pq)
-            f.bound[j] = phi
-            f.ref_p[j] = Pq
-            return phi, g
-        seeds = f.seed[j]
-        phi, g = q(Pq, R, seeds)
-        f.seed[j] = seeds
-        miss = np.isnan(phi)
-        bound = phi.copy()
-        if miss.any():
-            # nothing within R: phi > R or phi < -R; the old bound settles which when it says
-            # phi > -R (else an unbounded query, which always finds the surface)
-            jm = j[miss]
-            d = Pq[miss] - f.ref_p[jm]
-            lo = f.bound[jm] - f.lip * np.sqrt(np.einsum("ij,ij->i", d, d))
-            out = lo > -R
-            bound[np.flatnonzero(miss)[out]] = R
-            phi[np.flatnonzero(miss)[out]] = np.inf
-            unk = np.flatnonzero(miss)[~out]
-            if len(unk):
-                pu, gu = col.phi_grad(Pq[unk])
-                phi[unk] = pu
-                g[unk] = gu
-                bound[unk] = pu
-        f.bound[j] = bound
-        f.ref_p[j] = Pq
+            phi, g = col.phi_grad(PQ)
+            phi = np.array(phi, dtype=np.float64)
+            g = np.ascontiguousarray(g, dtype=np.float64)
+        else:
+            phi, g = q(PQ, R, SQ)
+        nu = _record(J, PQ, phi, SQ, f.lip, R, f.bound, f.ref_p, f.seed, f.UNK)
+        if nu:
+            unk = f.UNK[:nu]
+            pu, gu = col.phi_grad(PQ[unk])
+            phi[unk] = pu
+            g[unk] = gu
+            f.bound[J[unk]] = pu
         return phi, g
 
     def _inside(self, x):
-        """Per collider with vertices inside the hull at x (n,3) m: (collider index, vertex ids
-        (a,), positions (a,3) m, phi (a,) m, grad (a,3)); every other eligible vertex is proven
-        outside. Positions that are not finite always count as inside (their energy is nan)."""
+        """Per collider with vertices inside the hull at x (n,3) m: (collider index, indices A
+        (a,) into its query arrays, their render vertex ids (a,), phi (q,) m and grad (q,3) of
+        the queried vertices); every other eligible vertex is proven outside. Positions that
+        are not finite always count as inside (their energy is nan)."""
         P = self._P
         _embed(self.w, self.nodes, np.ascontiguousarray(x, dtype=np.float64), P)
         for ci in range(len(self.colliders)):
@@ -240,58 +308,46 @@ class ContactTerm:
             if not f.known:
                 self._first_bounds(ci, P)
                 f.known = True
-            nq = _to_query(P, f.elig, f.ref_p, f.bound, f.lip, self.delta, self._qbuf)
+            nq = _gather_queries(P, f.elig, f.ref_p, f.bound, f.seed, f.lip, self.delta, f.J, f.PQ, f.SQ)
             if nq == 0:
                 continue
-            j = self._qbuf[:nq].copy()
-            Pq = P[f.elig[j]]
-            phi, g = self._query(ci, j, Pq)
-            act = ~(phi >= self.delta)
-            if act.any():
-                yield ci, j[act], Pq[act], phi[act], g[act]
+            phi, g = self._query(ci, nq)
+            na = _actives(phi, self.delta, f.A)
+            if na:
+                A = f.A[:na]
+                yield ci, A, f.elig[f.J[A]], phi, g
 
-    def _start_normals(self, ci: int, j: np.ndarray) -> np.ndarray:
-        """(a,3): the collider's normals at the step's start positions of vertices elig[j]."""
+    def _damping(self, ci: int, A: np.ndarray, ids: np.ndarray):
+        """(kc, start normals (a,3), start positions (a,3)) of active vertices (kc = 0: none)."""
+        if not self.c:
+            return 0.0, self._none3, self._none3
         f = self.facts[ci]
+        j = f.J[A]
         need = j[~f.nvalid[j]]
         if len(need):
             f.nstart[need] = self.colliders[ci].phi_grad(self.p_start[f.elig[need]])[1]
             f.nvalid[need] = True
-        return f.nstart[j]
+        return self.k * self.c / self.h, np.ascontiguousarray(f.nstart[j]), np.ascontiguousarray(self.p_start[ids])
 
     def energy(self, x: np.ndarray) -> float:
         e = 0.0
-        for ci, j, p, phi, g in self._inside(x):
-            pen = self.delta - phi
-            e += 0.5 * self.k * float(pen @ pen)
-            if self.c:
-                nf = self._start_normals(ci, j)
-                d = np.einsum("ij,ij->i", p - self.p_start[self.facts[ci].elig[j]], nf)
-                e += 0.5 * self.k * self.c / self.h * float(d @ d)
+        for ci, A, ids, phi, g in self._inside(x):
+            kc, NF, PS = self._damping(ci, A, ids)
+            e += _energy_and_spread(A, self.facts[ci].PQ, phi, g, ids, self.nodes, self.w, self.k, self.delta, kc, NF,
+                                    PS, False, self._none3, np.zeros((0, 12, 12)))
         return e
 
     def add(self, x, grad, node_blocks):
         e = 0.0
         blocks = []
         active = 0
-        for ci, j, p, phi, g in self._inside(x):
-            ia = self.facts[ci].elig[j]
-            pen = self.delta - phi
-            active += len(ia)
-            e += 0.5 * self.k * float(pen @ pen)
-            f = -self.k * pen[:, None] * g                     # dE/dp
-            # Gauss-Newton blocks: k (w w^T) (x) (n n^T) (+ damping k c/h (w w^T) (x) (n_f n_f^T))
-            nn = self.k * (g[:, :, None] * g[:, None, :])
-            if self.c:
-                nf = self._start_normals(ci, j)
-                d = np.einsum("ij,ij->i", p - self.p_start[ia], nf)
-                kc = self.k * self.c / self.h
-                e += 0.5 * kc * float(d @ d)
-                f += (kc * d)[:, None] * nf
-                nn += kc * (nf[:, :, None] * nf[:, None, :])
-            B = np.empty((len(ia), 12, 12))
-            _spread(np.ascontiguousarray(self.nodes[ia]), np.ascontiguousarray(self.w[ia]), f, nn, grad, B)
-            blocks.append((self.etet[ia], B))
+        for ci, A, ids, phi, g in self._inside(x):
+            kc, NF, PS = self._damping(ci, A, ids)
+            B = np.empty((len(A), 12, 12))
+            e += _energy_and_spread(A, self.facts[ci].PQ, phi, g, ids, self.nodes, self.w, self.k, self.delta, kc, NF,
+                                    PS, True, grad, B)
+            blocks.append((self.etet[ids], B))
+            active += len(A)
         self.active_count = active
         return e, blocks
 

@@ -56,6 +56,125 @@ def count_inverted(x, tets):
     return c
 
 
+
+# -- the linearised step's arithmetic in single passes (each one is what the numpy expressions it
+# replaces compute, entry by entry in the same order: the results are bitwise the same) --------
+@njit(cache=True)
+def _inertial_gradient(dof_map, grad_e, f_ext, mass_nodes, x, x_tilde, h, out):
+    """out (n,3) N = element gradients scattered - f_ext + M (x - x_tilde) / h^2 (lumped M)."""
+    n = out.shape[0]
+    for i in range(n):
+        for d in range(3):
+            out[i, d] = 0.0
+    flat = out.reshape(-1)
+    for e in range(dof_map.shape[0]):
+        for k in range(12):
+            j = dof_map[e, k]
+            if j >= 0:
+                flat[j] += grad_e[e, k]
+    hh = h * h
+    for i in range(n):
+        m = mass_nodes[i]
+        for d in range(3):
+            out[i, d] = (out[i, d] - f_ext[i, d]) + (m * (x[i, d] - x_tilde[i, d])) / hh
+
+
+@njit(cache=True)
+def _linearised_matrix(K_full, red_from_full, diag, free, mass_dof, c_mass, c_damp, K_red, H):
+    """H = K_n (its free-free entries, also copied to K_red) + c_mass diag(M) + c_damp K_n."""
+    for k in range(red_from_full.shape[0]):
+        v = K_full[red_from_full[k]]
+        K_red[k] = v
+        H[k] = v
+    for r in range(diag.shape[0]):
+        H[diag[r]] += c_mass * mass_dof[free[r]]
+    if c_damp != 0.0:
+        for k in range(H.shape[0]):
+            H[k] += c_damp * K_red[k]
+
+
+@njit(cache=True)
+def _linearised_rhs(g, free, indptr, indices, K_full, dx, c_stiff, c_mass, mass_dof, moved, rhs):
+    """rhs (nf,) = -g - (c_stiff K_n dx + c_mass M dx) on the free DOFs (g, dx (3n,) flat; the
+    coupling only when ``moved``, i.e. some hard DOF moves). Returns how many are not finite."""
+    bad = 0
+    for r in range(free.shape[0]):
+        i = free[r]
+        v = -g[i]
+        if moved:
+            s = 0.0
+            for p in range(indptr[i], indptr[i + 1]):
+                s += K_full[p] * dx[indices[p]]
+            c = c_stiff * s
+            if c_mass != 0.0:
+                c += c_mass * (mass_dof[i] * dx[i])
+            v -= c
+        rhs[r] = v
+        if not np.isfinite(v):
+            bad += 1
+    return bad
+
+
+@njit(cache=True)
+def _prescribe(x_n, hard, targets, dx):
+    """dx (n,3) m = 0 but on the hard nodes, targets - x_n; returns whether any moves."""
+    for i in range(dx.shape[0]):
+        for d in range(3):
+            dx[i, d] = 0.0
+    moved = False
+    for r in range(hard.shape[0]):
+        i = hard[r]
+        for d in range(3):
+            v = targets[r, d] - x_n[i, d]
+            dx[i, d] = v
+            if v != 0.0:
+                moved = True
+    return moved
+
+
+@njit(cache=True)
+def _advance_positions(x_n, dx, free, d, x):
+    """x (n,3) m = x_n + dx, then x[free] += d (flat DOF ids). Returns (max |d|, count of
+    non-finite d, count of nodes with a non-finite position)."""
+    n = x.shape[0]
+    for i in range(n):
+        for c in range(3):
+            x[i, c] = x_n[i, c] + dx[i, c]
+    flat = x.reshape(-1)
+    big = 0.0
+    bad = 0
+    for r in range(free.shape[0]):
+        v = d[r]
+        flat[free[r]] += v
+        a = abs(v)
+        if a > big:
+            big = a
+        if not np.isfinite(v):
+            bad += 1
+    bad_x = 0
+    for i in range(n):
+        if not (np.isfinite(x[i, 0]) and np.isfinite(x[i, 1]) and np.isfinite(x[i, 2])):
+            bad_x += 1
+    return big, bad, bad_x
+
+
+@njit(cache=True)
+def _kinetic(x, v, mass_nodes):
+    """(1/2 v^T M v (lumped M, J), count of nodes with a non-finite position or velocity) for
+    x (n,3) m, v (n,3) m/s."""
+    ke = 0.0
+    bad = 0
+    for i in range(x.shape[0]):
+        ok = True
+        for c in range(3):
+            ke += v[i, c] * (mass_nodes[i] * v[i, c])
+            if not (np.isfinite(x[i, c]) and np.isfinite(v[i, c])):
+                ok = False
+        if not ok:
+            bad += 1
+    return 0.5 * ke, bad
+
+
 log = logging.getLogger("muscle_cli")
 TRACE = 5   # `-vv`: one line per Newton iteration
 
@@ -244,6 +363,8 @@ class Solver:
         self._Kn = A.to_csr(self.full, self._Kn_full)   # shares _Kn_full: refilled in place
         self._red_from_full = A.reduced_entries(self.full, self.red)
         self._el_kept = None
+        self._no_mass = np.zeros(3 * self.n)
+        self._no_targets = np.zeros((0, 3))
         self.phase = {"elements": 0.0, "assembly": 0.0, "solve": 0.0, "terms": 0.0}
 
     # -- helpers -------------------------------------------------------------------------
@@ -329,6 +450,12 @@ class Solver:
 
     def _gradient_and_blocks(self, x, ctx):
         """Full gradient (n,3) of E at x (elements must be evaluated at x) and term blocks."""
+        if x is ctx["x_n"] and self.lumped and not self.opts.quasistatic:
+            # at the step's start the damping terms vanish (x - x_n = 0): one pass
+            g = np.empty((self.n, 3))
+            _inertial_gradient(self._full_dof_el, self._grad_e, self.f_ext, self.mass_nodes, x, ctx["x_tilde"],
+                               ctx["h"], g)
+            return self._term_gradients(x, g)
         g = self._elastic_grad_full() - self.f_ext
         if not self.opts.quasistatic:
             h = ctx["h"]
@@ -338,6 +465,10 @@ class Solver:
                 g += self.opts.damping_mass / h * self._mass_times(dn)
             if self.opts.damping_stiffness and x is not ctx["x_n"]:   # at x_n, dn = 0
                 g += self.opts.damping_stiffness / h * (ctx["Kn"] @ dn.ravel()).reshape(-1, 3)
+        return self._term_gradients(x, g)
+
+    def _term_gradients(self, x, g):
+        """Add the terms' gradients at x into g (n,3); returns (g, node blocks, tet blocks)."""
         t0 = time.perf_counter()
         nb = np.zeros((self.n, 3, 3)) if self._node_terms else None
         tet_blocks = []
@@ -350,12 +481,22 @@ class Solver:
     def _assemble(self, H, nb, tet_blocks, ctx, first: bool):
         """Reduced Newton matrix data into H: elastic K(x) (+ lagged damping, mass, blocks)."""
         t0 = time.perf_counter()
-        if first:   # K_n was just filled in full: its free-free entries, bitwise what a fill gives
-            A.gather(self._Kn_full, self._red_from_full, H)
-            self._Kn_red[:] = H
-        else:
-            A.fill_csr(self._red_scatter_el, self._hess_e, H)
         h = ctx["h"]
+        if first and self.lumped and not self.opts.quasistatic:
+            _linearised_matrix(self._Kn_full, self._red_from_full, self.red.diag, self.free, self.mass_dof,
+                               1.0 / (h * h) + self.opts.damping_mass / h,
+                               self.opts.damping_stiffness / h if self.opts.damping_stiffness else 0.0, self._Kn_red, H)
+        else:
+            if first:   # K_n was just filled in full: its free-free entries, bitwise what a fill gives
+                A.gather(self._Kn_full, self._red_from_full, H)
+                self._Kn_red[:] = H
+            else:
+                A.fill_csr(self._red_scatter_el, self._hess_e, H)
+            self._inertia_and_damping(H, h)
+        self._add_blocks(H, nb, tet_blocks)
+        self.phase["assembly"] += time.perf_counter() - t0
+
+    def _inertia_and_damping(self, H, h):
         if not self.opts.quasistatic:
             cM = 1.0 / (h * h) + self.opts.damping_mass / h
             if self.lumped:
@@ -364,13 +505,14 @@ class Solver:
                 H += cM * self._M_red_data
             if self.opts.damping_stiffness:
                 H += self.opts.damping_stiffness / h * self._Kn_red
+
+    def _add_blocks(self, H, nb, tet_blocks):
         if self._node_terms:
             sel = self.node_map.reshape(-1)
             ok = sel >= 0
             np.add.at(H, sel[ok], nb.reshape(-1)[ok])
         for tidx, blocks in tet_blocks:
             A.add_csr(np.ascontiguousarray(self.red.scatter[tidx]), np.ascontiguousarray(blocks), 1.0, H)
-        self.phase["assembly"] += time.perf_counter() - t0
 
     def _solve(self, H, rhs):
         t0 = time.perf_counter()
@@ -399,34 +541,42 @@ class Solver:
         self.phase["assembly"] += time.perf_counter() - t0
         g, nb, tb = self._gradient_and_blocks(x_n, ctx)
         self._assemble(self._H, nb, tb, ctx, first=True)
-        dx = np.zeros((self.n, 3))
-        if len(self.hard_nodes):
-            dx[self.hard_nodes] = self.hard_targets(t1) - x_n[self.hard_nodes]
-        rhs = -g.ravel()[self.free]
-        if np.any(dx):
+        dx = np.empty((self.n, 3))
+        targets = (np.ascontiguousarray(self.hard_targets(t1), dtype=np.float64) if len(self.hard_nodes)
+                   else self._no_targets)
+        moved = _prescribe(x_n, self.hard_nodes, targets, dx)
+        if self.lumped or not moved:
+            rhs = np.empty(self.nf)
+            cK = 1.0 + (0.0 if o.quasistatic else o.damping_stiffness / h)
+            cM = 0.0 if o.quasistatic else 1.0 / (h * h) + o.damping_mass / h
+            bad = _linearised_rhs(g.reshape(-1), self.free, self.full.indptr, self.full.indices, self._Kn_full,
+                                  dx.reshape(-1), cK, cM, self.mass_dof if self.lumped else self._no_mass, moved, rhs)
+        else:
+            rhs = -g.ravel()[self.free]
             cK = 1.0 + (0.0 if o.quasistatic else o.damping_stiffness / h)
             coupling = cK * (ctx["Kn"] @ dx.ravel())
             if not o.quasistatic:
                 coupling += (1.0 / (h * h) + o.damping_mass / h) * self._mass_times(dx).ravel()
             rhs -= coupling[self.free]
-        if not np.all(np.isfinite(rhs)):
             bad = int(np.sum(~np.isfinite(rhs)))
+        if bad:
             raise _StepFailed(f"non-finite forces at the start of the step ({bad} of {len(rhs)} DOFs)")
         d = self._solve(self._H, rhs)
-        if not np.all(np.isfinite(d)):
+        x = np.empty((self.n, 3))
+        big, bad, bad_x = _advance_positions(x_n, dx, self.free, d, x)
+        if bad:
             r0 = float(np.max(np.abs(rhs))) if len(rhs) else 0.0
             raise _StepFailed(f"the linear solve returned non-finite values (singular system?; residual {r0:.3e} N)")
-        x = x_n + dx
-        x_fix = x.copy()
-        x.reshape(-1)[self.free] += d
+        x_fix = None
+        if o.newton > 1:
+            x_fix = x_n + dx          # the plain prescribed motion, free nodes left at x_n
         scale = self.L * (1.0 if o.quasistatic else h)
-        step_norm = float(np.max(np.abs(d))) if len(d) else 0.0
+        step_norm = float(big)
         iters = 1
         cuts = 0
         if o.newton == 1:
-            if not np.all(np.isfinite(x)):
-                bad = int(np.sum(~np.all(np.isfinite(x), axis=1)))
-                raise _StepFailed(f"non-finite positions ({bad} of {self.n} nodes)")
+            if bad_x:
+                raise _StepFailed(f"non-finite positions ({bad_x} of {self.n} nodes)")
             E = self._energy(x, ctx) if self.line_search else float("nan")
             return x, dict(iterations=1, converged=True, step_norm=step_norm / self.L, residual=float("nan"),
                            energy=E, cuts=0, ctx=ctx)
@@ -558,12 +708,17 @@ class Solver:
         t1 = self.t + self.opts.dt
         x_half = self.step_doubling(self.x, self.v, self.t, t1) if estimate else None
         x, v, info = self._advance(self.x, self.v, self.t, t1, 0)
-        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(v))):
+        if self.opts.quasistatic:
+            v = np.zeros_like(v)
+        if self.lumped:
+            ke, bad = _kinetic(x, v, self.mass_nodes)
+        else:
             bad = int(np.sum(~(np.all(np.isfinite(x), axis=1) & np.all(np.isfinite(v), axis=1))))
+            ke = 0.5 * float(np.sum(v * self._mass_times(v))) if not bad else 0.0
+        if bad:
             raise SolverError(f"step to t={t1:.6g} s produced non-finite positions ({bad} of {self.n} nodes)")
-        self.x, self.v = x, (np.zeros_like(v) if self.opts.quasistatic else v)
+        self.x, self.v = x, v
         self.t = t1
-        ke = 0.5 * float(np.sum(self.v * self._mass_times(self.v)))
         last = getattr(self, "_last_elastic", None)
         if last is not None and last[0] is x:
             pe = last[1]

@@ -21,9 +21,17 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from numba import njit
 
 CG_ABOVE = 60000
 PARDISO_THREADS_ABOVE = 20000
+
+
+@njit(cache=True)
+def _take(src, idx, out):
+    """out[k] = src[idx[k]]."""
+    for k in range(idx.shape[0]):
+        out[k] = src[idx[k]]
 
 
 def _have_pardiso() -> bool:
@@ -90,19 +98,50 @@ class LinearSolver:
             self._pardiso.libmkl.MKL_Set_Num_Threads(ctypes.c_int(1 if self.n < PARDISO_THREADS_ABOVE else 2))
         except Exception:  # pragma: no cover - an MKL without the symbol keeps its default
             pass
-        self._pardiso.set_iparm(8, 1)                  # up to one step of iterative refinement
+        # No iterative refinement: a Cholesky factorisation of an SPD matrix is backward stable
+        # and PARDISO perturbs no pivots in SPD mode; one refinement step (a residual and a
+        # second solve) cost a fifth of the whole call on the sample arm's 546 DOFs.
+        self._pardiso.set_iparm(8, 0)
         self._analysed = False
+        # the call's arguments, made once: MKL's pardiso() through ctypes with fixed buffers
+        # (pypardiso's own call converts the index arrays to 1-based ones on every call)
+        import ctypes
+
+        P32 = ctypes.POINTER(ctypes.c_int32)
+        PD = ctypes.POINTER(ctypes.c_double)
+        ps = self._pardiso
+        self._ia = np.ascontiguousarray(self._U.indptr, dtype=np.int32) + 1
+        self._ja = np.ascontiguousarray(self._U.indices, dtype=np.int32) + 1
+        self._Ud = np.zeros(len(upper))
+        self._b = np.zeros(self.n)
+        self._x = np.zeros(self.n)
+        self._phase = ctypes.c_int32(11)
+        self._err = ctypes.c_int32(0)
+        self._keep = [ctypes.c_int32(1), ctypes.c_int32(1), ctypes.c_int32(ps.mtype), ctypes.c_int32(self.n),
+                      ctypes.c_int32(1), ctypes.c_int32(0)]
+        one, mnum, mtype, n, nrhs, msg = self._keep
+        self._args = (ps.pt.ctypes.data_as(ctypes.POINTER(ps._pt_type[0])), ctypes.byref(one), ctypes.byref(mnum),
+                      ctypes.byref(mtype), ctypes.byref(self._phase), ctypes.byref(n), self._Ud.ctypes.data_as(PD),
+                      self._ia.ctypes.data_as(P32), self._ja.ctypes.data_as(P32), ps.perm.ctypes.data_as(P32),
+                      ctypes.byref(nrhs), ps.iparm.ctypes.data_as(P32), ctypes.byref(msg),
+                      self._b.ctypes.data_as(PD), self._x.ctypes.data_as(PD), ctypes.byref(self._err))
 
     def _solve_pardiso(self, data: np.ndarray, b: np.ndarray) -> np.ndarray:
-        U = self._U
-        U.data = np.ascontiguousarray(data[self._upper])
-        rhs = np.ascontiguousarray(b, dtype=np.float64)
+        from pypardiso.pardiso_wrapper import PyPardisoError
+
+        _take(data, self._upper, self._Ud)
+        self._b[:] = b
         if not self._analysed:
-            self._pardiso.set_phase(11)                # symbolic analysis of the fixed pattern
-            self._pardiso._call_pardiso(U, rhs)
+            self._phase.value = 11                     # symbolic analysis of the fixed pattern
+            self._pardiso._mkl_pardiso(*self._args)
+            if self._err.value != 0:
+                raise PyPardisoError(self._err.value)
             self._analysed = True
-        self._pardiso.set_phase(23)                    # numerical factorisation + solve
-        return self._pardiso._call_pardiso(U, rhs)
+        self._phase.value = 23                         # numerical factorisation + solve
+        self._pardiso._mkl_pardiso(*self._args)
+        if self._err.value != 0:
+            raise PyPardisoError(self._err.value)
+        return self._x.copy()
 
     def solve(self, data: np.ndarray, b: np.ndarray) -> np.ndarray:
         if self.method == "pardiso":

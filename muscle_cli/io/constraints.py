@@ -33,6 +33,9 @@ the surface normal), both muscles moving in one solve.
 
 from __future__ import annotations
 
+import bisect
+import math
+
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -163,22 +166,27 @@ def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     """Unit quaternion [w, x, y, z] -> (3,3) rotation matrix."""
-    w, x, y, z = q
+    w, x, y, z = (float(c) for c in q)
     return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
                      [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
                      [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
 
 
 def slerp(q0: np.ndarray, q1: np.ndarray, s: float) -> np.ndarray:
-    """Shortest-arc spherical interpolation of unit quaternions, ``s`` in [0, 1]."""
-    d = float(q0 @ q1)
+    """Shortest-arc spherical interpolation of unit quaternions, ``s`` in [0, 1] (scalar
+    arithmetic: it runs once per manipulator per step)."""
+    a = [float(c) for c in q0]
+    b = [float(c) for c in q1]
+    d = a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3]
     if d < 0:
-        q1, d = -q1, -d
+        b, d = [-c for c in b], -d
     if d > 0.9995:  # nearly parallel: normalised lerp is exact to round-off here
-        q = q0 + s * (q1 - q0)
-        return q / np.linalg.norm(q)
-    th = np.arccos(d)
-    return (np.sin((1 - s) * th) * q0 + np.sin(s * th) * q1) / np.sin(th)
+        q = [ai + s * (bi - ai) for ai, bi in zip(a, b)]
+        nq = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+        return np.array([c / nq for c in q])
+    th = math.acos(d)
+    sa, sb, st = math.sin((1 - s) * th), math.sin(s * th), math.sin(th)
+    return np.array([(sa * ai + sb * bi) / st for ai, bi in zip(a, b)])
 
 
 def manipulator_pose(keys: list[Key], t: float) -> tuple[np.ndarray, np.ndarray]:
@@ -191,7 +199,7 @@ def manipulator_pose(keys: list[Key], t: float) -> tuple[np.ndarray, np.ndarray]
     if t >= keys[-1].time:
         k = keys[-1]
         return quat_to_matrix(k.quat), k.translate.copy()
-    i = int(np.searchsorted([k.time for k in keys], t, side="right")) - 1
+    i = bisect.bisect_right([k.time for k in keys], t) - 1
     a, b = keys[i], keys[i + 1]
     s = (t - a.time) / (b.time - a.time)
     return quat_to_matrix(slerp(a.quat, b.quat, s)), a.translate + s * (b.translate - a.translate)
