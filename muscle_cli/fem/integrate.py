@@ -178,9 +178,10 @@ def _kinetic(x, v, mass_nodes):
 log = logging.getLogger("muscle_cli")
 TRACE = 5   # `-vv`: one line per Newton iteration
 
-# Below this many elements numba's thread pool costs more than it saves (measured: ~3 ms of
-# overhead per parallel call against ~20 us of work for 144 tets); see benchmarks/RESULTS.md.
-PARALLEL_MIN_ELEMENTS = 4000
+# Below this many elements numba's thread pool costs more than it saves. Measured on the 2-core
+# target (StVK with Hessians, one pass per step, threads warm from the previous step, medians of
+# 200 steps): 144 tets 48 us serial / 60 us parallel, 432 tets 123 / 96, 960 tets 336 / 256.
+PARALLEL_MIN_ELEMENTS = 300
 
 
 class SolverError(ComputeError):
@@ -363,6 +364,7 @@ class Solver:
         self._Kn = A.to_csr(self.full, self._Kn_full)   # shares _Kn_full: refilled in place
         self._red_from_full = A.reduced_entries(self.full, self.red)
         self._el_kept = None
+        self._prep = {}
         self._no_mass = np.zeros(3 * self.n)
         self._no_targets = np.zeros((0, 3))
         self.phase = {"elements": 0.0, "assembly": 0.0, "solve": 0.0, "terms": 0.0}
@@ -388,13 +390,24 @@ class Solver:
             return
         self._el_kept = None
         t0 = time.perf_counter()
-        for g in self.groups:
-            sl = slice(g.lo, g.hi)
-            out = (self._psi[sl], self._grad_e[sl], self._hess_e[sl] if want_h else None)
-            K.element_terms(x, self.tets[sl], self.Dm_inv[sl], self.vol[sl], g.mat_id, g.params, g.fibre,
-                            self._activation(g, t), want_hessian=want_h, project=project,
-                            parallel=self.parallel, out=out)
+        for gi, g in enumerate(self.groups):
+            prep, out = self._prepared(gi, g, t, project)
+            K.element_terms_prepared(x, prep, want_h, self.parallel, *out)
         self.phase["elements"] += time.perf_counter() - t0
+
+    def _prepared(self, gi, g, t, project):
+        """Group gi's checked element arguments (kept while its activation is a constant) and
+        its slices of the work arrays."""
+        key = (gi, bool(project))
+        hit = self._prep.get(key)
+        if hit is not None and not callable(g.activation):
+            return hit
+        sl = slice(g.lo, g.hi)
+        prep = K.prepare_elements(self.tets[sl], self.Dm_inv[sl], self.vol[sl], g.mat_id, g.params, g.fibre,
+                                  self._activation(g, t), project)
+        out = (self._psi[sl], self._grad_e[sl], self._hess_e[sl])
+        self._prep[key] = (prep, out)
+        return prep, out
 
     def _keep_elements(self, x, t, want_h, project) -> None:
         """Say the work arrays hold the element terms at (x, t); a later `_elements` at the

@@ -2185,6 +2185,40 @@ def element_terms(x, tets, Dm_inv, vol, mat_id, params, fibre=None, activation=N
                                want_hessian, project, parallel, out, True)
 
 
+def prepare_elements(tets, Dm_inv, vol, mat_id, params, fibre=None, activation=None, project=False):
+    """The checked, contiguous per-element arguments of :func:`element_terms` (same meaning and
+    shapes), for `element_terms_prepared`: a solver evaluating the same elements every step
+    checks and converts them once."""
+    tets = np.ascontiguousarray(tets, dtype=np.int64)
+    m = tets.shape[0]
+    mat_id = _check_mat(mat_id)
+    Dm_inv = _f8(Dm_inv, (m, 3, 3), "Dm_inv")
+    vol = _f8(vol, (m,), "vol")
+    params = _f8(params, (m, NP), "params")
+    fibre, activation, project = _per_element(m, fibre, activation, project)
+    return (tets, Dm_inv, vol, mat_id, params, fibre, activation, project)
+
+
+_NO_HESS = np.empty((0, 12, 12))
+
+
+def element_terms_prepared(x, prep, want_hessian, parallel, psi, grad, hess):
+    """:func:`element_terms` on `prepare_elements` arguments, into preallocated C-contiguous
+    float64 outputs psi (m,), grad (m,12), hess (m,12,12) (None without Hessians), which are
+    not checked here."""
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    tets, Dm_inv, vol, mat_id, params, fibre, activation, project = prep
+    m = tets.shape[0]
+    hess_arg = hess if want_hessian else _NO_HESS
+    mode = 2 if want_hessian else 1
+    if parallel and m > 1:
+        _elements_parallel(_nchunks(m), mode, x, tets, Dm_inv, vol, mat_id, params, fibre, activation, project,
+                           psi, grad, hess_arg, True)
+    else:
+        _elements_serial(mode, x, tets, Dm_inv, vol, mat_id, params, fibre, activation, project, psi, grad,
+                         hess_arg, True)
+
+
 def _element_terms_impl(x, tets, Dm_inv, vol, mat_id, params, fibre, activation, want_hessian,
                         project, parallel, out, fast):
     """:func:`element_terms`; ``fast=False`` forces the SVD route (test reference)."""
