@@ -75,27 +75,36 @@ def scene(target: int, tmp: Path, newton: int):
     return bic, bc, contact, s
 
 
-def run() -> str:
+def run(repeats: int = 5) -> str:
     rows = []
     with tempfile.TemporaryDirectory() as td:
         tmp = Path(td)
         for target in (400, 5000):
             for newton in (1, 3):
-                bic, bc, contact, s = scene(target, tmp, newton)
-                s.step()  # warm-up
-                times, act = [], []
+                # the small scene runs `repeats` times (a fresh solver each time): this 2-core VM's
+                # speed drifts by up to 1.5x over tens of seconds, so one 75-step run is not enough
+                times, act, queries, run_medians = [], [], [], []
                 ph = {"elements": 0.0, "assembly": 0.0, "solve": 0.0, "terms": 0.0}
-                for _ in range(74):
-                    t0 = time.perf_counter()
-                    st = s.step()
-                    times.append(time.perf_counter() - t0)
-                    act.append(contact.active_count)
-                    for k in ph:
-                        ph[k] += st.phases[k]
+                for _ in range(repeats if target == 400 else 1):
+                    bic, bc, contact, s = scene(target, tmp, newton)
+                    s.step()  # warm-up
+                    q0 = contact.queries
+                    run_t = []
+                    for _ in range(74):
+                        t0 = time.perf_counter()
+                        st = s.step()
+                        run_t.append(time.perf_counter() - t0)
+                        act.append(contact.active_count)
+                        for k in ph:
+                            ph[k] += st.phases[k]
+                    queries.append((contact.queries - q0) / 74)
+                    times += run_t
+                    run_medians.append(1 / statistics.median(run_t))
                 tot = sum(times)
                 pen = contact.penetration(s.x)
-                rows.append(f"| {bic.n_tets:,} | {len(bc.hard_nodes)} | {newton} | {1 / statistics.median(times):,.0f} | "
-                            f"{len(times) / tot:,.0f} | {int(np.median(act))} (max {max(act)}) | "
+                spread = (f" ({min(run_medians):,.0f}-{max(run_medians):,.0f})" if len(run_medians) > 1 else "")
+                rows.append(f"| {bic.n_tets:,} | {len(bc.hard_nodes)} | {newton} | {1 / statistics.median(times):,.0f}{spread} | "
+                            f"{len(times) / tot:,.0f} | {int(np.median(act))} (max {max(act)}) | {statistics.mean(queries):,.0f} | "
                             f"{(ph['elements'] + ph['assembly']) / tot:.0%} / {ph['terms'] / tot:.0%} / {ph['solve'] / tot:.0%} | "
                             f"{pen[0] * 1e3:.2f} / {pen[1] * 1e3:.2f} |")
                 print(rows[-1], flush=True)
@@ -105,10 +114,13 @@ def run() -> str:
         "Sample biceps cage (tetra --target-tets), origin fixed, ~15 insertion nodes on the sample manipulator "
         "(0.5 s of keys, then held), humerus SDF, brachialis render surface in a BVH, penalty contact 2,000 N/m with a "
         "1 mm offset hull (no contact damping: the CLI default), StVK E = 50 kPa, nu = 0.45, dt 0.01 s, Rayleigh stiffness 0.01 s; "
-        "75 steps. The paper: 400 tets, 15 hard constraints, 100 collision constraints, ~15 fps.",
+        f"75 steps ({repeats} runs of them at ~400 tets; steps/s from the median step time over all, in brackets the "
+        "range of the runs' own medians). Vertex queries: render vertices whose distance to a collider was computed per "
+        "step (the others are proven outside the hull; `muscle_cli.fem.contact`). "
+        "The paper: 400 tets, 15 hard constraints, 100 collision constraints, ~15 fps.",
         "",
-        "| tets | hard nodes | Newton its | steps/s (median) | steps/s (mean) | active contacts | elastic / contact+terms / solve | end penetration humerus / brachialis (mm) |",
-        "|---|---|---|---|---|---|---|---|",
+        "| tets | hard nodes | Newton its | steps/s (median) | steps/s (mean) | active contacts | vertex queries/step | elastic / contact+terms / solve | end penetration humerus / brachialis (mm) |",
+        "|---|---|---|---|---|---|---|---|---|",
         *rows,
         "",
         "Target: >= 1,000 steps/s at ~400 tets.",
