@@ -2223,13 +2223,9 @@ def _element_terms_impl(x, tets, Dm_inv, vol, mat_id, params, fibre, activation,
                         project, parallel, out, fast):
     """:func:`element_terms`; ``fast=False`` forces the SVD route (test reference)."""
     x = np.ascontiguousarray(x, dtype=np.float64)
-    tets = np.ascontiguousarray(tets, dtype=np.int64)
+    tets, Dm_inv, vol, mat_id, params, fibre, activation, project = prepare_elements(
+        tets, Dm_inv, vol, mat_id, params, fibre, activation, project)
     m = tets.shape[0]
-    mat_id = _check_mat(mat_id)
-    Dm_inv = _f8(Dm_inv, (m, 3, 3), "Dm_inv")
-    vol = _f8(vol, (m,), "vol")
-    params = _f8(params, (m, NP), "params")
-    fibre, activation, project = _per_element(m, fibre, activation, project)
     if out is None:
         psi = np.empty(m)
         grad = np.empty((m, 12))

@@ -707,6 +707,24 @@ def _feature_normal(f, feat, T, tri_edge, fn, en, vn):
     return en[e, 0], en[e, 1], en[e, 2]
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _sign_one(i, rx, ry, rz, d, f, feat, T, tri_edge, fn, en, vn, zero, PHI, G):
+    """PHI[i], G[i] of a point at offset (rx, ry, rz) and distance d from its closest point on
+    triangle f (feature ``feat``): the sign of the offset along the feature's pseudonormal, the
+    gradient the unit offset (the pseudonormal itself when d <= zero)."""
+    nx, ny, nz = _feature_normal(f, feat, T, tri_edge, fn, en, vn)
+    s = 1.0 if rx * nx + ry * ny + rz * nz >= 0.0 else -1.0
+    PHI[i] = s * d
+    if d > zero:
+        G[i, 0] = s * rx / d
+        G[i, 1] = s * ry / d
+        G[i, 2] = s * rz / d
+    else:
+        G[i, 0] = nx
+        G[i, 1] = ny
+        G[i, 2] = nz
+
+
 @njit(cache=True, error_model="numpy")
 def _sign_chunk(c0, c1, P, Q, D, TRI, FEAT, T, tri_edge, fn, en, vn, zero, PHI, G):
     """Signs and gradients from the closest features (points with TRI < 0 are left alone)."""
@@ -714,21 +732,8 @@ def _sign_chunk(c0, c1, P, Q, D, TRI, FEAT, T, tri_edge, fn, en, vn, zero, PHI, 
         f = TRI[i]
         if f < 0:
             continue
-        nx, ny, nz = _feature_normal(f, FEAT[i], T, tri_edge, fn, en, vn)
-        rx = P[i, 0] - Q[i, 0]
-        ry = P[i, 1] - Q[i, 1]
-        rz = P[i, 2] - Q[i, 2]
-        d = D[i]
-        s = 1.0 if rx * nx + ry * ny + rz * nz >= 0.0 else -1.0
-        PHI[i] = s * d
-        if d > zero:
-            G[i, 0] = s * rx / d
-            G[i, 1] = s * ry / d
-            G[i, 2] = s * rz / d
-        else:
-            G[i, 0] = nx
-            G[i, 1] = ny
-            G[i, 2] = nz
+        _sign_one(i, P[i, 0] - Q[i, 0], P[i, 1] - Q[i, 1], P[i, 2] - Q[i, 2], D[i], f, FEAT[i], T, tri_edge, fn, en,
+                  vn, zero, PHI, G)
 
 
 @njit(cache=True)
@@ -763,21 +768,7 @@ def _signed_seeded_chunk(c0, c1, P, bound, SEED, tv, tbox, order, left, right, s
             G[i, 1] = 0.0
             G[i, 2] = 0.0
             continue
-        nx, ny, nz = _feature_normal(f, feat, T, tri_edge, fn, en, vn)
-        rx = px - qx
-        ry = py - qy
-        rz = pz - qz
-        d = math.sqrt(d2)
-        s = 1.0 if rx * nx + ry * ny + rz * nz >= 0.0 else -1.0
-        PHI[i] = s * d
-        if d > zero:
-            G[i, 0] = s * rx / d
-            G[i, 1] = s * ry / d
-            G[i, 2] = s * rz / d
-        else:
-            G[i, 0] = nx
-            G[i, 1] = ny
-            G[i, 2] = nz
+        _sign_one(i, px - qx, py - qy, pz - qz, math.sqrt(d2), f, feat, T, tri_edge, fn, en, vn, zero, PHI, G)
 
 
 @njit(cache=True)
