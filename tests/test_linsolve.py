@@ -41,6 +41,8 @@ def test_solvers_solve_changing_values_on_one_pattern(method):
         tol = 1e-6 if method == "cg" else 1e-11
         assert np.max(np.abs(x - ref)) <= tol * np.max(np.abs(ref)), method
         assert np.array_equal(ls.solve(data, b), x)           # the same call gives the same bits
+        if method == "pardiso":   # PARDISO's defaults refine twice; we ask for none (linsolve)
+            assert ls._pardiso.iparm[7] == 0 and ls._pardiso.iparm[6] == 0
 
 
 @pytest.mark.parametrize("method", [m for m in available() if m != "cg"])

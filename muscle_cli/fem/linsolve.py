@@ -98,10 +98,6 @@ class LinearSolver:
             self._pardiso.libmkl.MKL_Set_Num_Threads(ctypes.c_int(1 if self.n < PARDISO_THREADS_ABOVE else 2))
         except Exception:  # pragma: no cover - an MKL without the symbol keeps its default
             pass
-        # No iterative refinement: a Cholesky factorisation of an SPD matrix is backward stable
-        # and PARDISO perturbs no pivots in SPD mode; one refinement step (a residual and a
-        # second solve) cost a fifth of the whole call on the sample arm's 546 DOFs.
-        self._pardiso.set_iparm(8, 0)
         self._analysed = False
         # the call's arguments, made once: MKL's pardiso() through ctypes with fixed buffers
         # (pypardiso's own call converts the index arrays to 1-based ones on every call)
@@ -136,6 +132,12 @@ class LinearSolver:
             self._pardiso._mkl_pardiso(*self._args)
             if self._err.value != 0:
                 raise PyPardisoError(self._err.value)
+            # iparm[0] was 0, so that call filled in PARDISO's defaults (which is why this is set
+            # only now): among them up to 2 steps of iterative refinement (iparm[7]), each a
+            # residual and another solve. A Cholesky factorisation of an SPD matrix is backward
+            # stable and SPD mode perturbs no pivots: no refinement (the two steps cost 55 of
+            # ~270 us per call on the sample arm's 546 DOFs).
+            self._pardiso.iparm[7] = 0
             self._analysed = True
         self._phase.value = 23                         # numerical factorisation + solve
         self._pardiso._mkl_pardiso(*self._args)
