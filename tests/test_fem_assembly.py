@@ -129,6 +129,14 @@ def test_reduced_system_equals_sliced_full(mesh, as_mask):
     red_data = np.empty(red.nnz)
     A.gather(full_data, A.reduced_entries(full, red), red_data)
     assert np.array_equal(red_data, A.fill(red, H))
+    # blocks on some elements (a contact term's), repeated ones included: bitwise the plain
+    # scatter of the gathered rows
+    rows = np.array([3, 0, 3, len(T) - 1], dtype=np.int64)
+    blocks = rng.normal(size=(len(rows), 12, 12))
+    a, b = red_data.copy(), red_data.copy()
+    A.add_csr_rows(red.scatter, rows, blocks, a)
+    A.add_csr(np.ascontiguousarray(red.scatter[rows]), blocks, 1.0, b)
+    assert np.array_equal(a, b) and not np.array_equal(a, red_data)
 
 
 def test_add_csr_mass_and_isolated_node():

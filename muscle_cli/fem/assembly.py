@@ -240,6 +240,20 @@ def add_csr(scatter, hess, scale, data):
 
 
 @njit(cache=True)
+def add_csr_rows(scatter, rows, blocks, data):
+    """``data[scatter[rows[b], i, j]] += blocks[b, i, j]``: blocks (k,12,12) float64 on the
+    elements (or couplings) ``rows`` (k,) int64 of the scatter map (-1 entries skipped); a term's
+    contributions inside some tets, without gathering their scatter rows first."""
+    for b in range(rows.shape[0]):
+        e = rows[b]
+        for i in range(12):
+            for j in range(12):
+                k = scatter[e, i, j]
+                if k >= 0:
+                    data[k] += 1.0 * blocks[b, i, j]
+
+
+@njit(cache=True)
 def scatter_vector(dof_map, grad, out):
     """``out[:] = 0; out[dof_map[e,i]] += grad[e,i]`` (entries with -1 skipped).
 

@@ -56,9 +56,9 @@ def count_inverted(x, tets):
     return c
 
 
-
-# -- the linearised step's arithmetic in single passes (each one is what the numpy expressions it
-# replaces compute, entry by entry in the same order: the results are bitwise the same) --------
+# -- the linearised step's arithmetic in single passes: each computes what the numpy expressions
+# it replaced did, entry by entry in the same order (bitwise the same), but for the kinetic
+# energy, now summed in node order ------------------------------------------------------------
 @njit(cache=True)
 def _inertial_gradient(dof_map, grad_e, f_ext, mass_nodes, x, x_tilde, h, out):
     """out (n,3) N = element gradients scattered - f_ext + M (x - x_tilde) / h^2 (lumped M)."""
@@ -525,7 +525,8 @@ class Solver:
             ok = sel >= 0
             np.add.at(H, sel[ok], nb.reshape(-1)[ok])
         for tidx, blocks in tet_blocks:
-            A.add_csr(np.ascontiguousarray(self.red.scatter[tidx]), np.ascontiguousarray(blocks), 1.0, H)
+            A.add_csr_rows(self.red.scatter, np.ascontiguousarray(tidx, dtype=np.int64),
+                           np.ascontiguousarray(blocks, dtype=np.float64), H)
 
     def _solve(self, H, rhs):
         t0 = time.perf_counter()
