@@ -43,6 +43,9 @@ def test_solvers_solve_changing_values_on_one_pattern(method):
         assert np.array_equal(ls.solve(data, b), x)           # the same call gives the same bits
         if method == "pardiso":   # PARDISO's defaults refine twice; we ask for none (linsolve)
             assert ls._pardiso.iparm[7] == 0 and ls._pardiso.iparm[6] == 0
+            # the ordering kept is the one analysed last and reported, with its factor size
+            assert ls.last_info["ordering"] == {0: "minimum degree", 2: "metis"}[int(ls._pardiso.iparm[1])]
+            assert ls.last_info["factor_nonzeros"] == int(ls._pardiso.iparm[17]) > 0
 
 
 @pytest.mark.parametrize("method", [m for m in available() if m != "cg"])

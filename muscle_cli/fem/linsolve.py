@@ -122,23 +122,56 @@ class LinearSolver:
                       ctypes.byref(nrhs), ps.iparm.ctypes.data_as(P32), ctypes.byref(msg),
                       self._b.ctypes.data_as(PD), self._x.ctypes.data_as(PD), ctypes.byref(self._err))
 
+    def _analyse(self) -> None:
+        """PARDISO's symbolic analysis of the fixed pattern, with the fill-reducing ordering that
+        predicts the cheaper factorisation. PARDISO's defaults (``pardisoinit``, so iparm[0] = 1
+        and our settings hold) but for two:
+
+        - iparm[7] = 0, no iterative refinement (the default does up to 2 steps, each a residual
+          and another solve): a Cholesky factorisation of an SPD matrix is backward stable and
+          SPD mode perturbs no pivots. The two steps cost 55 of ~270 us per solve on the sample
+          arm's 546 DOFs.
+        - iparm[1], the ordering: both minimum degree (0) and METIS nested dissection (2) are
+          analysed and the one with fewer predicted factorisation flops (iparm[18], then factor
+          nonzeros iparm[17]) kept. Minimum degree wins on the muscle cages measured (546 DOFs:
+          15,958 factor nonzeros against 23,442; 4,029 DOFs: 89 against 118 Mflop), METIS on
+          larger, denser grids (10,140 DOFs of a box: 1,690 against 2,795 Mflop). The choice
+          depends on the pattern only, so runs stay reproducible.
+        """
+        import ctypes
+
+        from pypardiso.pardiso_wrapper import PyPardisoError
+
+        ps = self._pardiso
+        ps.libmkl.pardisoinit(ps.pt.ctypes.data_as(ctypes.POINTER(ps._pt_type[0])), ctypes.byref(ctypes.c_int32(ps.mtype)),
+                              ps.iparm.ctypes.data_as(ctypes.POINTER(ctypes.c_int32)))
+        ps.iparm[7] = 0
+        cost = {}
+        for ordering in (0, 2):
+            ps.iparm[1] = ordering
+            self._phase.value = 11
+            ps._mkl_pardiso(*self._args)
+            if self._err.value != 0:
+                raise PyPardisoError(self._err.value)
+            cost[ordering] = (int(ps.iparm[18]), int(ps.iparm[17]))
+        best = min(cost, key=lambda k: (cost[k], k))
+        if best != 2:                                  # the last analysis was METIS's
+            ps.iparm[1] = best
+            self._phase.value = 11
+            ps._mkl_pardiso(*self._args)
+            if self._err.value != 0:
+                raise PyPardisoError(self._err.value)
+        self.last_info = {"method": "pardiso", "ordering": {0: "minimum degree", 2: "metis"}[best],
+                          "factor_nonzeros": cost[best][1]}
+        self._analysed = True
+
     def _solve_pardiso(self, data: np.ndarray, b: np.ndarray) -> np.ndarray:
         from pypardiso.pardiso_wrapper import PyPardisoError
 
         _take(data, self._upper, self._Ud)
         self._b[:] = b
         if not self._analysed:
-            self._phase.value = 11                     # symbolic analysis of the fixed pattern
-            self._pardiso._mkl_pardiso(*self._args)
-            if self._err.value != 0:
-                raise PyPardisoError(self._err.value)
-            # iparm[0] was 0, so that call filled in PARDISO's defaults (which is why this is set
-            # only now): among them up to 2 steps of iterative refinement (iparm[7]), each a
-            # residual and another solve. A Cholesky factorisation of an SPD matrix is backward
-            # stable and SPD mode perturbs no pivots: no refinement (the two steps cost 55 of
-            # ~270 us per call on the sample arm's 546 DOFs).
-            self._pardiso.iparm[7] = 0
-            self._analysed = True
+            self._analyse()
         self._phase.value = 23                         # numerical factorisation + solve
         self._pardiso._mkl_pardiso(*self._args)
         if self._err.value != 0:
