@@ -61,7 +61,9 @@ def test_indefinite_matrix_gives_nan_not_garbage(method):
         # and the solver still works for the next (SPD) matrix on the pattern
         ok = ls.solve(data, b)
         M = sp.csr_matrix((data, pat.indices, pat.indptr), shape=pat.shape)
+        # residual of a backward-stable solve: ~eps |M| |x| ~ 1e-13 |b| at cond ~1e3; 1e-10 is slack
         assert np.allclose(M @ ok, b, rtol=0, atol=1e-10 * np.abs(b).max())
     else:                     # LU solves indefinite systems: the answer is still the solution
         M = sp.csr_matrix((bad, pat.indices, pat.indptr), shape=pat.shape)
+        # the -1e6 pivot makes |M| ~1e6: eps |M| |x| is ~1e-10 |b|, so 1e-8 leaves 100x room
         assert np.allclose(M @ x, b, rtol=0, atol=1e-8 * np.abs(b).max())

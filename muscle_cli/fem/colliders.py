@@ -12,8 +12,7 @@ inside) and its gradient at query points.
 Optional protocol used by the contact term: ``begin_step(x_n, t1)`` (take the state for the
 step), ``snapshot()`` and ``moved_since(snapshot) -> m`` (an upper bound of how far any collider
 point moved since the snapshot, for the candidate-set cache), ``bounds`` ((3,), (3,)) m and
-``bounded`` (``phi_grad`` accepts ``max_dist``), ``lipschitz`` (a bound of |grad phi|; 1 when
-absent) and ``query(P, max_dist, seeds) -> (phi, grad)`` (exact where ``|phi| <= max_dist``, nan
+``lipschitz`` (a bound of |grad phi|; 1 when absent) and ``query(P, max_dist, seeds) -> (phi, grad)`` (exact where ``|phi| <= max_dist``, nan
 beyond it; ``seeds`` (k,) int64 per-point search hints, updated in place; absent: ``phi_grad``).
 """
 
@@ -105,7 +104,6 @@ class SurfaceCollider:
     """Another muscle's render surface, rigid: BVH signed distance. ``max_dist`` prunes the
     search: farther points get phi = +-inf (and gradient 0)."""
 
-    bounded = True
     lipschitz = 1.0   # an exact distance
 
     def __init__(self, bvh, V):
@@ -120,13 +118,10 @@ class SurfaceCollider:
         return self.bvh.signed_distance_seeded(P, max_dist, seeds)
 
 
-class DeformingSurfaceCollider:
+class DeformingSurfaceCollider(SurfaceCollider):
     """Another body of the same solve: its render surface, triangles ``T`` (f,3) int64 over
     render vertices embedded in the combined cage (``nodes`` (k,4) int64 combined node ids,
     ``weights`` (k,4) float64). Refitted to the positions at the start of each step."""
-
-    bounded = True
-    lipschitz = 1.0   # an exact distance
 
     def __init__(self, nodes, weights, T, x0):
         from muscle_cli.geometry.bvh import BVH
@@ -158,10 +153,3 @@ class DeformingSurfaceCollider:
             return 0.0
         d = self.V - snap
         return float(np.sqrt(np.max(np.einsum("ij,ij->i", d, d)))) if len(d) else 0.0
-
-    def phi_grad(self, P, max_dist=np.inf):
-        phi, grad, _, _ = self.bvh.signed_distance(P, max_dist=max_dist)
-        return phi, grad
-
-    def query(self, P, max_dist, seeds):
-        return self.bvh.signed_distance_seeded(P, max_dist, seeds)

@@ -208,6 +208,7 @@ class ContactTerm:
         self._snap = [None] * len(self.colliders)
         self._P = np.empty((len(self.etet), 3))
         self._none3 = np.zeros((0, 3))
+        self._none12 = np.zeros((0, 12, 12))
         self.p_start = None
         self.started = False
         self.queries = 0           # vertex queries so far (all colliders)
@@ -334,7 +335,7 @@ class ContactTerm:
         for ci, A, ids, phi, g in self._inside(x):
             kc, NF, PS = self._damping(ci, A, ids)
             e += _energy_and_spread(A, self.facts[ci].PQ, phi, g, ids, self.nodes, self.w, self.k, self.delta, kc, NF,
-                                    PS, False, self._none3, np.zeros((0, 12, 12)))
+                                    PS, False, self._none3, self._none12)
         return e
 
     def add(self, x, grad, node_blocks):

@@ -92,17 +92,15 @@ class LinearSolver:
         # Threads: below PARDISO_THREADS_ABOVE DOFs a factorisation takes ~1 ms and MKL's
         # threads only add synchronisation (and spin badly when the other core is busy: seen
         # 18 ms instead of 1 ms per solve at 450 DOFs), so small systems run on one thread.
-        try:
-            import ctypes
+        import ctypes
 
+        try:
             self._pardiso.libmkl.MKL_Set_Num_Threads(ctypes.c_int(1 if self.n < PARDISO_THREADS_ABOVE else 2))
         except Exception:  # pragma: no cover - an MKL without the symbol keeps its default
             pass
         self._analysed = False
         # the call's arguments, made once: MKL's pardiso() through ctypes with fixed buffers
         # (pypardiso's own call converts the index arrays to 1-based ones on every call)
-        import ctypes
-
         P32 = ctypes.POINTER(ctypes.c_int32)
         PD = ctypes.POINTER(ctypes.c_double)
         ps = self._pardiso
