@@ -835,11 +835,12 @@ def _ray_parallel(O, D, tmax, any_hit, tv, tbox, order, left, right, start, coun
 
 
 @njit(cache=True, error_model="numpy")
-def _grid_rows(r0, r1, origin, h, nz, ny, tv, tbox, order, left, right, start, count, box, slack, depth,
+def _grid_rows(r0, r1, origin, h, nz, ny, bound, tv, tbox, order, left, right, start, count, box, slack, depth,
                T, tri_edge, fn, en, vn, PHI):
     """Pseudonormal-signed distance at grid nodes origin + (i, j, k) h, rows r = i*ny + j in
     [r0, r1) along k; each node's search is seeded with the previous node's closest triangle (the
-    result is bitwise that of an unseeded query)."""
+    result is bitwise that of an unseeded query). Nodes with no triangle within ``bound`` get
+    +inf."""
     stack = np.empty(2 * depth + 4, np.int64)
     sdist = np.empty(2 * depth + 4)
     for r in range(r0, r1):
@@ -850,8 +851,12 @@ def _grid_rows(r0, r1, origin, h, nz, ny, tv, tbox, order, left, right, start, c
         seed = -1
         for kk in range(nz):
             pz = origin[2] + kk * h
-            qx, qy, qz, d2, f, feat, seed = _closest_one(px, py, pz, np.inf, seed, tv, tbox, order, left, right,
-                                                         start, count, box, slack, stack, sdist)
+            qx, qy, qz, d2, f, feat, pos = _closest_one(px, py, pz, bound, seed, tv, tbox, order, left, right,
+                                                        start, count, box, slack, stack, sdist)
+            if f < 0:
+                PHI[i, j, kk] = np.inf
+                continue
+            seed = pos
             d = math.sqrt(d2)
             nx_, ny_, nz_ = _feature_normal(f, feat, T, tri_edge, fn, en, vn)
             s = 1.0 if (px - qx) * nx_ + (py - qy) * ny_ + (pz - qz) * nz_ >= 0.0 else -1.0
@@ -859,12 +864,12 @@ def _grid_rows(r0, r1, origin, h, nz, ny, tv, tbox, order, left, right, start, c
 
 
 @njit(cache=True, parallel=True)
-def _grid_parallel(origin, h, nx, ny, nz, tv, tbox, order, left, right, start, count, box, slack, depth,
+def _grid_parallel(origin, h, nx, ny, nz, bound, tv, tbox, order, left, right, start, count, box, slack, depth,
                    T, tri_edge, fn, en, vn, PHI):
     rows = nx * ny
     nch = (rows + 7) // 8
     for ch in prange(nch):
-        _grid_rows(ch * 8, min(rows, (ch + 1) * 8), origin, h, nz, ny, tv, tbox, order, left, right, start, count,
+        _grid_rows(ch * 8, min(rows, (ch + 1) * 8), origin, h, nz, ny, bound, tv, tbox, order, left, right, start, count,
                    box, slack, depth, T, tri_edge, fn, en, vn, PHI)
 
 
@@ -1133,13 +1138,17 @@ class BVH:
            self.bedge, self.depth, W)
         return W
 
-    def signed_distance_grid(self, origin, voxel, shape) -> np.ndarray:
+    def signed_distance_grid(self, origin, voxel, shape, max_dist=np.inf) -> np.ndarray:
         """Pseudonormal-signed distance (m) at the nodes ``origin + (i, j, k) * voxel`` of a grid
         of ``shape`` (nx, ny, nz): (nx,ny,nz) float64, bitwise what `signed_distance` gives at
-        those points (computed as ``origin[a] + i * voxel``). Parallel over grid rows."""
+        those points (computed as ``origin[a] + i * voxel``); +inf at nodes with no triangle
+        within ``max_dist`` m (their sign is left to the caller). Parallel over grid rows."""
         origin = np.ascontiguousarray(origin, dtype=np.float64).reshape(3)
         nx, ny, nz = (int(s) for s in shape)
+        md = float(max_dist)
+        if not md >= 0.0:
+            raise ValueError(f"max_dist must be >= 0, got {max_dist}")
         PHI = np.empty((nx, ny, nz))
-        _grid_parallel(origin, float(voxel), nx, ny, nz, *self._args(), self.slack, self.depth, self.T,
+        _grid_parallel(origin, float(voxel), nx, ny, nz, md, *self._args(), self.slack, self.depth, self.T,
                        self.tri_edge, self.fn, self.en, self.vn, PHI)
         return PHI

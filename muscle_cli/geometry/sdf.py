@@ -243,11 +243,14 @@ class GridSDF:
 
     # -- build ------------------------------------------------------------------------------------
     @classmethod
-    def build(cls, V, T, voxel, padding, bvh: BVH | None = None) -> "GridSDF":
+    def build(cls, V, T, voxel, padding, bvh: BVH | None = None, band: float | None = None) -> "GridSDF":
         """Grid SDF of the closed, outward mesh ``V`` (n,3) float m, ``T`` (t,3) int: nodes every
         ``voxel`` m over the bounding box grown by ``padding`` m on every side (the node lattice
         is centred on the box, so the covered box is at least that). ``bvh``: a tree already built
-        on the same V, T (optional)."""
+        on the same V, T (optional). ``band`` (m, >= one voxel): exact distances only within
+        ``band`` of the surface, every other node gets ``+-band`` with its (winding-number)
+        sign; much faster, and enough for the zero level set (both ends of a grid edge the
+        surface crosses are within a cell diagonal, sqrt(3) voxels, of it)."""
         import time
 
         t0 = time.perf_counter()
@@ -269,9 +272,15 @@ class GridSDF:
                              f"too large (limit {MAX_NODES:,}); use a larger voxel")
         origin = lo - ((shape - 1) * voxel - ext) / 2.0
         tree = bvh if bvh is not None else BVH.build(V, T)
-        phi = tree.signed_distance_grid(origin, voxel, shape)
+        if band is not None and not (math.isfinite(band) and band >= voxel):
+            raise InputError(f"SDF band must be a length of at least one voxel ({voxel:g} m), got {band}")
+        phi = tree.signed_distance_grid(origin, voxel, shape, np.inf if band is None else float(band))
         grid = cls(origin, voxel, phi)
         info = grid._fix_signs(tree)
+        if band is not None:
+            # far nodes started at +inf: those given the inside sign were assigned, not fixed
+            info["n_sign_fixed"] -= int(np.isneginf(grid.values).sum())
+            np.clip(grid.values, -band, band, out=grid.values)
         info.update(padding=padding, build_s=time.perf_counter() - t0)
         grid.info = info
         return grid
