@@ -83,12 +83,16 @@ def compact(V: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 # --- sizing field ----------------------------------------------------------------------------
 def sizing_field(V: np.ndarray, T: np.ndarray, h: float, *, min_frac: float = 0.5,
-                 grade: float = 0.5) -> np.ndarray:
+                 grade: float = 0.5, cap: np.ndarray | None = None, scale: float = 0.0) -> np.ndarray:
     """(n,) float64 m: target edge length at each vertex of the surface ``V`` (n,3) m, ``T`` (t,3).
 
     ``h`` (m) where the surface is flat; ``1/kappa`` (the local radius of curvature, estimated
     from the turn of the vertex normals along each edge) where that is smaller, but never below
-    ``min_frac * h``; then graded: ``L_i <= L_j + grade * |x_i - x_j|`` along edges.
+    ``min_frac * h``; no longer than ``cap`` (n,) float64 m where given (a thickness bound,
+    which may go below ``min_frac * h``); then graded: ``L_i <= L_j + grade * |x_i - x_j|``
+    along edges. ``scale`` (m, > 0): the curvature is averaged over about that radius first (on a
+    surface that is fine against ``h`` with noisy normals, a voxel staircase smoothed, the
+    edge-to-edge turn of the normals is noise and would call every vertex curved).
     """
     N = vertex_normals(V, T)
     E, _ = _edges(T)
@@ -98,16 +102,51 @@ def sizing_field(V: np.ndarray, T: np.ndarray, h: float, *, min_frac: float = 0.
     kappa = np.zeros(len(V))
     np.maximum.at(kappa, E[:, 0], kappa_e)
     np.maximum.at(kappa, E[:, 1], kappa_e)
+    if scale > 0.0:
+        kappa = _diffuse(kappa, E, len(V), scale / max(float(np.mean(d)), 1e-300))
     with np.errstate(divide="ignore"):
         L = np.where(kappa > 0, 1.0 / kappa, np.inf)
     L = np.clip(L, min_frac * h, h)
-    for _ in range(200):  # Dijkstra-like relaxation; converges in ~graph-diameter sweeps at most
-        L0 = L.copy()
-        np.minimum.at(L, E[:, 0], L[E[:, 1]] + grade * d)
-        np.minimum.at(L, E[:, 1], L[E[:, 0]] + grade * d)
-        if np.array_equal(L, L0):
-            break
-    return L
+    if cap is not None:
+        L = np.minimum(L, np.asarray(cap, dtype=np.float64))
+    return graded(L, V, E, d, grade)
+
+
+def _diffuse(f: np.ndarray, E: np.ndarray, n: int, radius_edges: float) -> np.ndarray:
+    """(n,) ``f`` averaged over about ``radius_edges`` edges around each vertex: k = radius^2
+    Jacobi steps of the one-ring mean (a random walk of k steps spreads over sqrt(k) edges), k at
+    most 400."""
+    import scipy.sparse as sp
+
+    k = int(min(400, np.ceil(radius_edges**2)))
+    if k <= 0:
+        return f
+    deg = np.bincount(E.reshape(-1), minlength=n).astype(np.float64)
+    w = 1.0 / np.maximum(deg, 1.0)
+    W = sp.csr_matrix((np.concatenate([w[E[:, 0]], w[E[:, 1]]]),
+                       (np.concatenate([E[:, 0], E[:, 1]]), np.concatenate([E[:, 1], E[:, 0]]))), shape=(n, n))
+    for _ in range(k):
+        f = 0.5 * (f + W @ f)
+    return f
+
+
+def graded(L: np.ndarray, V: np.ndarray, E: np.ndarray, d: np.ndarray, grade: float) -> np.ndarray:
+    """(n,) float64 m: the largest field ``<= L`` (n,) m with ``L_i <= L_j + grade * d_ij`` along
+    the edges ``E`` (e,2) of lengths ``d`` (e,) m: ``min_j L_j + grade * path(i, j)``, one
+    Dijkstra from a virtual source joined to every vertex j by an edge of length ``L_j``."""
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import dijkstra
+
+    n = len(L)
+    src = np.full(n, n)
+    rows = np.concatenate([E[:, 0], E[:, 1], src])
+    cols = np.concatenate([E[:, 1], E[:, 0], np.arange(n)])
+    # a zero-length edge would vanish from the sparse matrix: the floor keeps it (rounding-level)
+    w = np.concatenate([grade * d, grade * d, L])
+    w = np.maximum(w, 1e-300)
+    G = sp.csr_matrix((w, (rows, cols)), shape=(n + 1, n + 1))
+    out = dijkstra(G, directed=True, indices=n)[:n]
+    return np.minimum(out, L)
 
 
 # --- 1. split ----------------------------------------------------------------------------------
@@ -568,9 +607,12 @@ def _safe_move(X: np.ndarray, N: np.ndarray, Xnew: np.ndarray, Nnew: np.ndarray,
 
 
 def remesh(V: np.ndarray, T: np.ndarray, h: float, *, iterations: int = 8, min_frac: float = 0.5,
-           grade: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+           grade: float = 0.5, sizing: np.ndarray | None = None, curvature_scale: float = 0.0
+           ) -> tuple[np.ndarray, np.ndarray]:
     """Isotropic remesh of the closed surface ``V`` (n,3) float64 m, ``T`` (t,3) int64 toward edge
-    length ``h`` (m), finer where the surface curves tightly (see `sizing_field`).
+    length ``h`` (m), finer where the surface curves tightly (see `sizing_field`) and, when
+    ``sizing`` (n,) float64 m is given, nowhere longer than it (per input vertex; graded too);
+    ``curvature_scale`` (m): see `sizing_field`'s ``scale``.
 
     Returns (V', T'): (n',3) float64 m on the input surface, (t',3) int64 triangles with the
     input's orientation. The caller checks the result (closed, manifold, no self-intersection).
@@ -578,7 +620,7 @@ def remesh(V: np.ndarray, T: np.ndarray, h: float, *, iterations: int = 8, min_f
     V = np.ascontiguousarray(V, dtype=np.float64)
     T = np.ascontiguousarray(T, dtype=np.int64)
     ref = _Projector(V, T)
-    L0 = sizing_field(V, T, h, min_frac=min_frac, grade=grade)
+    L0 = sizing_field(V, T, h, min_frac=min_frac, grade=grade, cap=sizing, scale=curvature_scale)
     size_tree = cKDTree(V)
     X, F = V.copy(), T.copy()
     L = L0.copy()
@@ -589,13 +631,238 @@ def remesh(V: np.ndarray, T: np.ndarray, h: float, *, iterations: int = 8, min_f
             if ns == 0:
                 break
         X, F, L, N, _ = collapse_short_edges(X, F, L, N)
+        X, F, L, N, _ = remove_valence3(X, F, L, N)
         F, _ = flip_edges(X, F, N)
         Xp, Np = ref(tangential_relax(X, F), vertex_normals(X, F))
         X, N = _safe_move(X, N, Xp, Np, F)
         _, nearest = size_tree.query(X)
         L = L0[nearest]
     X, F = clean_slivers(X, F, L, N, ref)
+    X, F, _, _, _ = remove_valence3(X, F, np.zeros(len(X)), np.zeros((len(X), 3)))
+    X, F = repair_sharp(X, F, ref)
     return X, F
+
+
+def _tri_min_angle(P: np.ndarray) -> np.ndarray:
+    """(k,) degrees: smallest corner of triangles ``P`` (k,3,3)."""
+    out = np.full(len(P), 180.0)
+    for k in range(3):
+        u = P[:, (k + 1) % 3] - P[:, k]
+        w = P[:, (k + 2) % 3] - P[:, k]
+        c = np.einsum("ij,ij->i", u, w) / np.maximum(np.linalg.norm(u, axis=1) * np.linalg.norm(w, axis=1), 1e-300)
+        out = np.minimum(out, np.degrees(np.arccos(np.clip(c, -1, 1))))
+    return out
+
+
+def _unit_normals(P: np.ndarray) -> np.ndarray:
+    n = np.cross(P[:, 1] - P[:, 0], P[:, 2] - P[:, 0])
+    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+
+
+def repair_sharp(V: np.ndarray, T: np.ndarray, ref: "_Projector | None" = None, target: float = 10.0,
+                 rounds: int = 12, max_turn_deg: float = 60.0) -> tuple[np.ndarray, np.ndarray]:
+    """Mend the few triangles with a corner under ``target`` degrees that a remesh leaves where it
+    is constrained (tendon tips, rods a few edges around): a cap (a corner over 120 degrees) has
+    its longest edge flipped, a needle its shortest edge collapsed (into whichever of its ends or
+    midpoint leaves the best corners), each only if the worst corner of the faces it touches gets
+    better, no face turns by more than ``max_turn_deg`` and the surface stays a closed manifold
+    (link condition; no vertex left with fewer than three faces). Moved vertices go back onto
+    ``ref``. ``V`` (n,3) m, ``T`` (t,3); returns (V', T')."""
+    V = V.copy()
+    T = [list(f) for f in np.asarray(T).tolist()]
+    cos_turn = np.cos(np.radians(max_turn_deg))
+    for _ in range(rounds):
+        Ta = np.asarray(T, dtype=np.int64)
+        ang = _tri_min_angle(V[Ta])
+        bad = np.flatnonzero(ang < target)
+        if len(bad) == 0:
+            break
+        vf: dict[int, set] = {}
+        for i, f in enumerate(T):
+            for v in f:
+                vf.setdefault(v, set()).add(i)
+        dead: set = set()
+        touched: set = set()
+        moved: set = set()
+        for f in bad[np.argsort(ang[bad], kind="stable")].tolist():
+            if f in touched or f in dead:
+                continue
+            a, b, c = T[f]
+            P = V[[a, b, c]]
+            e = [np.linalg.norm(P[(k + 1) % 3] - P[k]) for k in range(3)]  # edge k: corner k -> k+1
+            cosines = [np.dot(P[(k + 1) % 3] - P[k], P[(k + 2) % 3] - P[k]) / max(e[k] * e[(k + 2) % 3], 1e-300)
+                       for k in range(3)]
+            if min(cosines) < -0.5:  # a cap: flip the edge opposite the obtuse corner
+                k = int(np.argmin(cosines))
+                _try_flip(V, T, vf, f, (k + 1) % 3, cos_turn, dead, touched)
+            else:  # a needle: collapse its shortest edge
+                k = int(np.argmin(e))
+                _try_collapse(V, T, vf, T[f][k], T[f][(k + 1) % 3], cos_turn, dead, touched, moved)
+        if not touched:
+            break
+        keep = [f for i, f in enumerate(T) if i not in dead]
+        T = keep
+        if ref is not None and moved:
+            Ta = np.asarray(T, dtype=np.int64)
+            idx = np.array(sorted(moved), dtype=np.int64)
+            Vp, _ = ref(V[idx], vertex_normals(V, Ta)[idx])
+            V[idx] = Vp
+    Ta = np.asarray(T, dtype=np.int64)
+    return compact(V, Ta)
+
+
+def _try_flip(V, T, vf, f, k, cos_turn, dead, touched) -> bool:
+    """Flip the edge from corner k of face f to corner k+1 (its other face g), if it improves."""
+    a, b = T[f][k], T[f][(k + 1) % 3]
+    c = T[f][(k + 2) % 3]
+    gs = [g for g in vf[a] & vf[b] if g != f and g not in dead]
+    if len(gs) != 1 or gs[0] in touched:
+        return False
+    g = gs[0]
+    d = [v for v in T[g] if v not in (a, b)][0]
+    if c == d or (vf[c] & vf[d]) - dead:  # the edge c-d exists already
+        return False
+    old = V[np.array([[a, b, c], T[g]])]
+    new_f = [a, d, c]
+    new_g = [d, b, c]
+    new = V[np.array([new_f, new_g])]
+    if _tri_min_angle(new).min() <= _tri_min_angle(old).min():
+        return False
+    n_old = _unit_normals(old).sum(axis=0)
+    n_old /= max(np.linalg.norm(n_old), 1e-300)
+    nn = _unit_normals(new)
+    if (nn @ n_old < cos_turn).any() or nn[0] @ nn[1] < cos_turn:
+        return False
+    T[f], T[g] = new_f, new_g
+    vf[b].discard(f)
+    vf[a].discard(g)
+    vf[d].add(f)
+    vf[c].add(g)
+    touched.update((f, g))
+    return True
+
+
+def _try_collapse(V, T, vf, a, b, cos_turn, dead, touched, moved) -> bool:
+    """Collapse edge a-b into the best of a, b and their midpoint, if it improves."""
+    fa = vf[a] - dead
+    fb = vf[b] - dead
+    shared = fa & fb
+    if len(shared) != 2 or (fa | fb) & touched:
+        return False
+    opp = [[v for v in T[s] if v not in (a, b)][0] for s in shared]
+    ring_a = {v for s in fa for v in T[s]} - {a}
+    ring_b = {v for s in fb for v in T[s]} - {b}
+    if ring_a & ring_b != set(opp) or any(len(vf[o] - dead) <= 3 for o in opp):
+        return False
+    rest = sorted((fa | fb) - shared)
+    F0 = np.asarray([T[i] for i in rest], dtype=np.int64)
+    old_min = min(_tri_min_angle(V[F0]).min(), _tri_min_angle(V[np.asarray([T[s] for s in shared])]).min())
+    n0 = _unit_normals(V[F0])
+    F1 = np.where(F0 == b, a, F0)
+    best, best_p = old_min, None
+    for p in (V[a].copy(), V[b].copy(), 0.5 * (V[a] + V[b])):
+        keep = V[a].copy()
+        V[a] = p
+        P = V[F1]
+        V[a] = keep
+        nn = _unit_normals(P)
+        if (np.einsum("ij,ij->i", nn, n0) < cos_turn).any():
+            continue
+        m = _tri_min_angle(P).min()
+        if m > best:
+            best, best_p = m, p
+    if best_p is None:
+        return False
+    V[a] = best_p
+    for i in rest:
+        T[i] = [a if v == b else v for v in T[i]]
+        if i in vf[b]:
+            vf[a].add(i)
+    for s in shared:
+        dead.add(s)
+        for v in T[s]:
+            vf[v].discard(s)
+    vf[b] = set()
+    touched.update(rest)
+    moved.add(a)
+    return True
+
+
+def untangle(V: np.ndarray, T: np.ndarray, rounds: int = 20, rings: int = 2) -> tuple[np.ndarray, int]:
+    """Smooth away the folds of a remesh that crosses itself: the vertices of the crossing
+    triangles and their ``rings``-ring move halfway to the mean of their neighbours (off the
+    reference surface: a cage surface only has to approximate the muscle), repeated while any
+    pair still crosses, at most ``rounds`` times. ``V`` (n,3) m, ``T`` (t,3). Returns (V', the
+    pairs still crossing)."""
+    V = V.copy()
+    E, _ = _edges(T)
+    n = len(V)
+    deg = np.bincount(E.reshape(-1), minlength=n).astype(np.float64)[:, None]
+    pairs = self_intersections(V, T)
+    for _ in range(rounds):
+        if len(pairs) == 0:
+            break
+        sel = np.zeros(n, dtype=bool)
+        sel[T[np.unique(pairs)].reshape(-1)] = True
+        for _ in range(rings):
+            grow = sel.copy()
+            grow[E[:, 0]] |= sel[E[:, 1]]
+            grow[E[:, 1]] |= sel[E[:, 0]]
+            sel = grow
+        S = np.zeros_like(V)
+        np.add.at(S, E[:, 0], V[E[:, 1]])
+        np.add.at(S, E[:, 1], V[E[:, 0]])
+        V[sel] += 0.5 * (S[sel] / deg[sel] - V[sel])
+        pairs = self_intersections(V, T)
+    return V, int(len(pairs))
+
+
+def remove_valence3(V: np.ndarray, T: np.ndarray, L: np.ndarray, N: np.ndarray):
+    """Remove the vertices of valence 3 (three faces, a tiny tetrahedral cap or a spike: an
+    isotropic remesh never wants them, and collapses refuse them): their three faces become one
+    triangle over their three neighbours, when that triangle is not already a face and every
+    neighbour keeps valence >= 3. Non-adjacent ones at a time, repeated while any goes.
+    ``V`` (n,3) m, ``T`` (t,3), ``L`` (n,) m and ``N`` (n,3) per-vertex data carried along.
+    Returns (V, T, L, N, n_removed)."""
+    total = 0
+    for _ in range(8):
+        off, idx = _vertex_faces(T, len(V))
+        val = np.diff(off)
+        cand = np.flatnonzero(val == 3)
+        if len(cand) == 0:
+            break
+        faces = set(map(tuple, np.sort(T, axis=1).tolist()))
+        alive = np.ones(len(T), dtype=bool)
+        busy = np.zeros(len(V), dtype=bool)
+        new = []
+        for v in cand.tolist():
+            fs = idx[off[v]:off[v + 1]]
+            ring = set(T[fs].reshape(-1).tolist()) - {v}
+            if len(ring) != 3 or busy[v] or any(busy[r] for r in ring) or not alive[fs].all():
+                continue
+            if tuple(sorted(ring)) in faces or any(val[r] - 1 < 3 for r in ring):
+                continue
+            f0 = T[fs[0]].tolist()
+            k = f0.index(v)
+            a, b = f0[(k + 1) % 3], f0[(k + 2) % 3]
+            (c,) = ring - {a, b}
+            # the faces around v run (v,a,b), (v,b,c), (v,c,a): the cap closes as (a,b,c)
+            new.append((a, b, c))
+            faces.add(tuple(sorted((a, b, c))))
+            alive[fs] = False
+            busy[v] = True
+            for r in ring:
+                busy[r] = True
+                val[r] -= 1
+        if not new:
+            break
+        T = np.concatenate([T[alive], np.array(new, dtype=np.int64)])
+        used = np.zeros(len(V), dtype=bool)
+        used[T.reshape(-1)] = True
+        L, N = L[used], N[used]
+        V, T = compact(V, T)
+        total += len(new)
+    return V, T, L, N, total
 
 
 def clean_slivers(V: np.ndarray, T: np.ndarray, L: np.ndarray, N: np.ndarray, ref: "_Projector | None" = None,
@@ -713,28 +980,56 @@ def _pairs_intersect(V, T, pairs):
     return out
 
 
+@njit(cache=True)
+def _box_pairs(lo, hi, order):
+    """Pairs (i, j) of boxes ``lo``/``hi`` (t,3) that overlap (closed), by sweep and prune along
+    axis 0 in the sorted ``order`` (by lo[:, 0]); each pair once, as visited."""
+    cap = 1024
+    out = np.empty((cap, 2), np.int64)
+    n = 0
+    t = order.shape[0]
+    for a in range(t):
+        i = order[a]
+        for b in range(a + 1, t):
+            j = order[b]
+            if lo[j, 0] > hi[i, 0]:
+                break
+            if lo[j, 1] > hi[i, 1] or lo[i, 1] > hi[j, 1] or lo[j, 2] > hi[i, 2] or lo[i, 2] > hi[j, 2]:
+                continue
+            if n == cap:
+                cap *= 2
+                o2 = np.empty((cap, 2), np.int64)
+                o2[:n] = out[:n]
+                out = o2
+            out[n, 0] = min(i, j)
+            out[n, 1] = max(i, j)
+            n += 1
+    return out[:n].copy()
+
+
 def self_intersections(V: np.ndarray, T: np.ndarray) -> np.ndarray:
     """(k,2) int64 pairs of triangles of ``T`` (t,3) over ``V`` (n,3) m that cross each other
     (i < j, sorted). Touching is not crossing; neighbours that share an edge are not tested.
 
-    Broad phase: a KD-tree on triangle centroids (two triangles whose bounding spheres about
-    their centroids overlap are within twice the largest centroid-to-corner distance) and a
-    bounding-box test; narrow phase: exact-sign segment/triangle crossing tests in numba (two
-    non-coplanar triangles cross iff an edge of one crosses the other).
+    Broad phase: sweep and prune of the triangles' bounding boxes along the axis of the mesh's
+    largest extent (cost about the pairs whose boxes overlap, whatever the spread of triangle
+    sizes); narrow phase: exact-sign segment/triangle crossing tests in numba (two non-coplanar
+    triangles cross iff an edge of one crosses the other).
     """
     V = np.ascontiguousarray(V, dtype=np.float64)
     T = np.ascontiguousarray(T, dtype=np.int64)
+    if len(T) < 2:
+        return np.zeros((0, 2), dtype=np.int64)
     P = V[T]  # (t,3,3)
-    cen = P.mean(axis=1)
-    r = np.sqrt(((P - cen[:, None, :]) ** 2).sum(axis=2).max(axis=1))
-    pairs = cKDTree(cen).query_pairs(2.0 * float(r.max()) * (1 + 1e-9), output_type="ndarray")
+    lo, hi = P.min(axis=1), P.max(axis=1)
+    ax = int(np.argmax(hi.max(axis=0) - lo.min(axis=0)))
+    perm = [ax] + [k for k in range(3) if k != ax]
+    lo, hi = np.ascontiguousarray(lo[:, perm]), np.ascontiguousarray(hi[:, perm])
+    order = np.argsort(lo[:, 0], kind="stable").astype(np.int64)
+    pairs = _box_pairs(lo, hi, order)
     if len(pairs) == 0:
         return np.zeros((0, 2), dtype=np.int64)
-    lo, hi = P.min(axis=1), P.max(axis=1)
-    i, j = pairs[:, 0], pairs[:, 1]
-    ov = np.all((lo[i] <= hi[j]) & (lo[j] <= hi[i]), axis=1)
-    pairs = np.ascontiguousarray(np.sort(pairs[ov], axis=1).astype(np.int64))
-    hit = _pairs_intersect(V, T, pairs)
+    hit = _pairs_intersect(V, T, np.ascontiguousarray(pairs))
     out = pairs[hit]
     return out[np.lexsort((out[:, 1], out[:, 0]))]
 
