@@ -241,13 +241,28 @@ def test_cli_selectors_pick_the_ends(spindle_obj, cli, tmp_path):
     assert bad.code == 2 and "--origin" in bad.err and len(bad.err.strip().splitlines()) == 1
 
 
-def test_self_intersecting_input_exits_2(cli, tmp_path):
+def test_self_intersecting_input_is_meshed_as_its_union(cli, tmp_path):
+    """Two spindles in one file crossing each other: a remeshed cage is made from the winding-number
+    solid, so tetra meshes their union (one cage, the overlap counted once) and says what it met;
+    meshing the surface as it is (--max-volume alone) still refuses it."""
+    from muscle_cli.geometry.surface import signed_volume
+
     V, F = spindle(rings=30, segments=12)
     p = write_obj(tmp_path / "x.obj", np.concatenate([V, V + [0.0075, 0, 0]]), np.concatenate([F, F + len(V)]))
-    r = cli("tetra", p, "-o", tmp_path / "x.vtu")
+    r = cli("tetra", p, "-o", tmp_path / "x.vtu", "--target-tets", "800", "--report", tmp_path / "x.json")
+    assert r.code == 0, r.err
+    assert "self-intersecting triangles" in r.err and "meshes through them" in r.err
+    rep = json.loads((tmp_path / "x.json").read_text())
+    assert rep["input_surface"]["intersecting_pairs"] > 0 and rep["inverted_tets"] == 0
+    # the union is less than the two spindles' sum (they overlap by most of their width) and more
+    # than one of them; the cage matches the union's volume (the solid's, within its 3 % bar)
+    one = signed_volume(V, F)
+    assert one < rep["volume_m3"] < 2 * one * 0.8
+    assert rep["volume_m3"] == pytest.approx(rep["solid"]["volume_m3"], rel=0.03)
+    r = cli("tetra", p, "-o", tmp_path / "y.vtu", "--max-volume", "1e-7")
     assert r.code == 2
     assert "self-intersecting" in r.err and "triangle pairs intersect" in r.err and " m)" in r.err
-    assert len(r.err.strip().splitlines()) == 1 and not (tmp_path / "x.vtu").exists()
+    assert len(r.err.strip().splitlines()) == 1 and not (tmp_path / "y.vtu").exists()
 
 
 def test_open_input_exits_2(cli, tmp_path):

@@ -30,21 +30,30 @@ def check_surface(path: Path, units: str, allow_open: bool) -> list[str]:
     from muscle_cli.geometry.surface import signed_volume, topology
     from muscle_cli.io.meshes import read_surface
 
+    from muscle_cli.geometry.diagnose import diagnose, findings
+
     m = read_surface(path, units, closed=not allow_open)
     sizes = m.polygon_sizes()
     topo = topology(m.triangles, len(m.vertices))
+    diag = diagnose(m.vertices, m.triangles)
+    found = findings(diag)
     kinds = ", ".join(f"{int((sizes == k).sum())} {name}" for k, name in ((3, "tris"), (4, "quads")) if (sizes == k).any())
     if (sizes > 4).any():
         kinds += f", {int((sizes > 4).sum())} n-gons"
+    head = f"{path}: surface OK" if not found else (
+        f"{path}: surface usable, {len(found)} finding(s): tetra --target-tets meshes it as said below; "
+        "tetra --max-volume alone needs it clean")
     lines = [
-        f"{path}: surface OK",
+        head,
         f"  vertices {len(m.vertices)}, faces {m.n_faces} ({kinds}), triangles {len(m.triangles)}",
         f"  bounds {_bounds(m.vertices)}",
         f"  closed {topo.closed}, manifold {topo.manifold}, oriented {topo.oriented}, components {topo.components}"
         + (f", volume {signed_volume(m.vertices, m.triangles):.6g} m^3" if topo.closed else ""),
         f"  groups {', '.join(m.groups) if m.groups else '(none)'}; uv {m.has_uv}; normals {m.has_normals}",
+        f"  shells {len(diag.shells)}, self-intersecting triangles {diag.intersecting_triangles}, "
+        f"sliver triangles {diag.slivers} (min corner {diag.min_angle_deg:.2g} deg)",
     ]
-    return lines
+    return lines + [f"  - {line}" for line in found]
 
 
 def check_cage(path: Path, units: str) -> list[str]:

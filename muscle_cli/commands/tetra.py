@@ -37,9 +37,10 @@ def parse_selector(text: str, option: str):
     return parse(data, option)
 
 
-def _read_input(path: Path, units: str, repair: bool):
+def _read_input(path: Path, units: str, repair: bool, strict: bool):
     """The input surface (ObjMesh), repaired with MeshFix when asked and needed; returns
-    (mesh, repaired: bool)."""
+    (mesh, repaired: bool). ``strict``: the surface is meshed as it is, so it must not cross itself
+    (a remeshed cage is made from the winding-number solid and does not mind)."""
     from muscle_cli.geometry.surface import validate_surface
     from muscle_cli.geometry.tetra import check_self_intersections, repair_surface
     from muscle_cli.io.meshes import SURFACE_FORMATS, check_suffix, read_surface
@@ -47,8 +48,10 @@ def _read_input(path: Path, units: str, repair: bool):
 
     try:
         m = read_surface(path, units)
-        check_self_intersections(m.vertices, m.triangles, str(path), m.triangle_face)
-        return m, False
+        if strict:
+            check_self_intersections(m.vertices, m.triangles, str(path), m.triangle_face)
+        if not repair:
+            return m, False
     except InputError:
         if not repair:
             raise
@@ -159,12 +162,19 @@ def command(surface, output, target_tets, max_volume, min_dihedral, radius_edge,
         from muscle_cli.geometry.tetra import mesh_cage, tet_quality
         from muscle_cli.io.meshes import read_surface
 
-        mesh, repaired = _read_input(surface, units, repair)
+        remeshed = bool(target_tets or cage_faces) and mesher == "tetgen"
+        mesh, repaired = _read_input(surface, units, repair, strict=not remeshed and mesher == "tetgen")
         render = mesh
         if render_path:
             render = read_surface(render_path, units, closed=False, what="render surface")
         t0 = lap("read_and_check", t0)
         surf_vol = signed_volume(mesh.vertices, mesh.triangles)
+        from muscle_cli.geometry.diagnose import diagnose, findings
+
+        diag = diagnose(mesh.vertices, mesh.triangles)
+        for line in findings(diag, remeshed):
+            log.warning(f"{surface}: {line}")
+        t0 = lap("diagnose", t0)
 
         cm = mesh_cage(mesh.vertices, mesh.triangles, target_tets=target_tets, max_volume=max_volume,
                        cage_faces=cage_faces, radius_edge=radius_edge, min_dihedral=min_dihedral, mesher=mesher)
@@ -172,19 +182,21 @@ def command(surface, output, target_tets, max_volume, min_dihedral, radius_edge,
         for line in cm.log:
             log.debug(line)
         t0 = lap("cage_surface_and_tets", t0)
-        timings.update({"cage_surface_and_tets.remesh": cm.timings["remesh_s"], "cage_surface_and_tets.mesher": cm.timings["mesher_s"]})
+        timings.update({f"cage_surface_and_tets.{k[:-2]}": v for k, v in cm.timings.items()})
         enc = None
         if enclose:
             from muscle_cli.geometry.enclose import enclose as enclose_surface
-            from muscle_cli.geometry.tetra import CageSurface, tetrahedralize
+            from muscle_cli.geometry.tetra import CageSurface, mend_slivers, tetrahedralize
 
             enc = enclose_surface(cm.surface.V, cm.surface.F, render.vertices, margin)
             # the volume bound scaled with the volume, so the tet count stays where the search put it
             mv = cm.max_volume * (1.0 + enc.volume_increase) if cm.max_volume else None
-            X, T = tetrahedralize(enc.V, cm.surface.F, mesher="tetgen", max_volume=mv, radius_edge=radius_edge,
-                                  min_dihedral=min_dihedral)
-            cm.surface = CageSurface(enc.V, cm.surface.F, cm.surface.h, cm.surface.attempts)
+            cm.X, cm.T = tetrahedralize(enc.V, cm.surface.F, mesher="tetgen", max_volume=mv, radius_edge=radius_edge,
+                                        min_dihedral=min_dihedral)
+            cm.surface = CageSurface(enc.V, cm.surface.F, cm.surface.h, cm.surface.attempts, cm.surface.thin)
             cm.tetgen_runs += 1
+            mend_slivers(cm, boundary_move=0.0)  # the pushed surface stays where it encloses
+            X, T = cm.X, cm.T
             log.info(f"--enclose: {enc.outside_before} render vertices were not inside by {margin:g} m (max "
                      f"{enc.outside_max_before_m * 1000:.3g} mm outside); {enc.moved_vertices} cage vertices pushed "
                      f"out by up to {enc.push.max() * 1000:.3g} mm in {enc.iterations} iterations, "
@@ -270,6 +282,13 @@ def command(surface, output, target_tets, max_volume, min_dihedral, radius_edge,
             rep["cage_surface"] = {"remeshed": cs.h is not None, "faces": int(len(cs.F)), "vertices": int(len(cs.V)),
                                    "edge_length_m": cs.h, "remesh_attempts": cs.attempts,
                                    "input_triangles": int(len(mesh.triangles))}
+            rep["input_surface"] = diag.to_dict()
+            if cm.solid is not None:
+                sol = cm.solid
+                rep["solid"] = {"voxel_m": sol.voxel, "distance_band_m": sol.band, "volume_m3": sol.volume_m3,
+                                "pieces_dropped": sol.dropped, "grid": sol.sdf}
+            rep["thin_parts"] = cs.thin
+            rep["slivers"] = cm.slivers
             rep["max_volume_used_m3"] = cm.max_volume
             rep["mesher_runs"] = cm.tetgen_runs
             rep["search"] = cm.log

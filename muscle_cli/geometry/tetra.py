@@ -189,15 +189,42 @@ def tetrahedralize(V: np.ndarray, F: np.ndarray, *, mesher: str = "tetgen", max_
 
 
 # --- cage surfaces -----------------------------------------------------------------------------
+# Thin parts, the stated rule for tendons. With a cage edge length h (from the tet budget):
+# - edges are no longer than ACROSS times the local thickness (1: a tendon is at least one tet
+#   across, its cross-section three or four edges around), and no shorter than FLOOR_FRACTION * h
+#   (the finest the budget affords: at 0.5 the tendons of the BodyParts3D biceps take about as many
+#   tets as the belly at 2,000; at 1/3 the belly of the sample biceps at 500 tets got 25 mm edges
+#   and lost its origin nodes);
+# - a part thinner than 2 * TUBE_FRACTION of that floor is kept as a rod (or a slab) that thick in
+#   the cage, its render vertices embedded inside: never lost, never a sheet of flat tets (at 0.35
+#   the 3 mm tendons of the long head were lost at 500 tets; 0.6 gives about four edges around).
+# Two tets across a tendon of thickness t take edges of t / 2 there, so h <= t: about 40,000 tets
+# for the BodyParts3D biceps' 3 mm tendons.
+FLOOR_FRACTION = 0.5
+TUBE_FRACTION = 0.6
+ACROSS = 1.0
+# A tip of the solid that the remesh eroded by more than half the floor edge is pushed back out
+# (`restore_tips`) to within that.
+TIP_FRACTION = 0.5
+# Creases narrower than half the edge length (the gap between a tendon and the belly it runs
+# along, the fold where two heads meet) are filled before remeshing: a remesh whose edges span a
+# crease projects onto both sides of it and folds over.
+CLOSE_FRACTION = 0.25
+
+
 @dataclass
 class CageSurface:
     """A cage surface: ``V`` (n,3) float64 m, ``F`` (t,3) int64; ``h`` the remesh edge length (m)
-    or None when it is the input surface itself; ``attempts`` how many remeshes it took."""
+    or None when it is the input surface itself; ``attempts`` how many remeshes it took; ``thin``
+    the thin-part rule's figures (``floor_m``, ``rod_radius_m``, ``thickened_m3``) or None;
+    ``rejected`` why the remeshes before it were refused."""
 
     V: np.ndarray
     F: np.ndarray
     h: float | None = None
     attempts: int = 0
+    thin: dict | None = None
+    rejected: list = field(default_factory=list)
 
 
 def surface_ok(V: np.ndarray, F: np.ndarray, min_angle: float = 5.0) -> str | None:
@@ -218,29 +245,90 @@ def surface_ok(V: np.ndarray, F: np.ndarray, min_angle: float = 5.0) -> str | No
     return None
 
 
-def remesh_surface(V: np.ndarray, F: np.ndarray, h: float, max_attempts: int = 8,
-                   keep_volume: bool = True) -> CageSurface:
-    """Isotropic remesh of ``V`` (n,3) m, ``F`` (t,3) at edge length ``h`` (m), offset along its
-    normals to enclose the input's volume when ``keep_volume`` (`inflate_to_volume`), checked by
-    `surface_ok`. A remesh that fails the check is retried at a slightly different size (x0.97,
-    then x1.03, ...; a thin part can fold at one size and not the next) and, from the fifth try,
-    with a finer curvature floor. `ComputeError` when none passes."""
-    from muscle_cli.geometry.remesh import inflate_to_volume, remesh
-    from muscle_cli.geometry.surface import signed_volume
+def rod_radius(h: float) -> float:
+    """Radius (m) thin parts are thickened to for a cage of edge length ``h`` (m)."""
+    return TUBE_FRACTION * FLOOR_FRACTION * h
+
+
+def solid_for(V: np.ndarray, F: np.ndarray, h: float):
+    """The `muscle_cli.geometry.solid.Solid` of the surface ``V`` (n,3) m, ``F`` (t,3) for cages of
+    edge length about ``h`` (m): its voxel from ``h``, its grid reaching far enough out to
+    thicken thin parts for cages up to four times as coarse."""
+    from muscle_cli.geometry.solid import solid_of
+
+    return solid_of(V, F, solid_voxel_for(V, h), pad=rod_radius(4.0 * h))
+
+
+def solid_voxel_for(V: np.ndarray, h: float) -> float:
+    """Voxel (m) of the solid for a cage of edge length ``h`` (m): `solid_voxel`'s, but no finer
+    than the bounding-box diagonal / 300 unless ``h`` asks for it (an edge of ``h`` / 6, the
+    thin-part floor's half)."""
+    from muscle_cli.geometry.solid import solid_voxel
+
+    return solid_voxel(V, h)
+
+
+def remesh_surface(solid, h: float, max_attempts: int = 8) -> CageSurface:
+    """Cage surface of edge length ``h`` (m) from a `muscle_cli.geometry.solid.Solid`: its outer
+    boundary, thin parts thickened to `rod_radius` (h), remeshed isotropically (curvature and
+    thickness sizing, see `FLOOR_FRACTION`), offset along its normals to the solid's volume
+    (`inflate_to_volume`) and checked by `surface_ok`. A remesh that fails the check is retried at
+    a slightly different size (x0.97, then x1.03, ...; a thin part can fold at one size and not the
+    next) and, from the fifth try, with a finer curvature floor. `ComputeError` when none passes."""
+    from muscle_cli.geometry.remesh import inflate_to_volume, remesh, untangle
+    from muscle_cli.geometry.solid import thickness_sizing
 
     why = None
-    vol = signed_volume(V, F)
+    tried: list[str] = []
     for k in range(max_attempts):
         s = (1.0 - 0.03 * ((k + 1) // 2)) if k % 2 else (1.0 + 0.03 * (k // 2))
-        min_frac = 0.5 if k < 4 else 0.35
-        Vs, Fs = remesh(V, F, h * s, min_frac=min_frac)
-        if keep_volume:
-            Vs = inflate_to_volume(Vs, Fs, vol)
+        hk = h * s
+        r = rod_radius(hk)
+        surf = solid.surface(r, CLOSE_FRACTION * hk)
+        cap = thickness_sizing(solid, surf, hk, FLOOR_FRACTION * hk, ACROSS)
+        # the curvature is that of the solid at the cage's scale, not of its voxel staircase
+        Vs, Fs = remesh(surf.V, surf.F, hk, min_frac=0.5 if k < 4 else 0.35, sizing=cap, curvature_scale=0.25 * hk)
+        Vs = restore_tips(Vs, Fs, surf.V, surf.F, TIP_FRACTION * FLOOR_FRACTION * hk)
+        Vs = inflate_to_volume(Vs, Fs, solid.volume_m3)
         why = surface_ok(Vs, Fs)
+        if why == "self-intersecting":
+            # a fold where the remesh's edges spanned a crease or a jagged tip: smoothed out
+            # locally (the cage only approximates the muscle), then the volume restored
+            Vs, left = untangle(Vs, Fs)
+            if not left:
+                Vs = inflate_to_volume(Vs, Fs, solid.volume_m3)
+                why = surface_ok(Vs, Fs)
         if why is None:
-            return CageSurface(Vs, Fs, h * s, k + 1)
+            thin = {"floor_m": FLOOR_FRACTION * hk, "rod_radius_m": r, "thickened_m3": surf.thickened_m3}
+            return CageSurface(Vs, Fs, hk, k + 1, thin, tried)
+        tried.append(f"edge {hk * 1000:.3g} mm: {why}")
     raise ComputeError(f"could not remesh the cage surface at edge length {h * 1000:.3g} mm "
-                       f"({max_attempts} tries, last one {why}); try another --cage-faces or --target-tets")
+                       f"({max_attempts} tries, last one {why}); expected a solid at least two voxels "
+                       f"({2 * solid.voxel * 1000:.2g} mm) thick")
+
+
+def restore_tips(V: np.ndarray, F: np.ndarray, RV: np.ndarray, RF: np.ndarray, tol: float) -> np.ndarray:
+    """(n,3) float64 m: the remeshed surface ``V`` (n,3) m, ``F`` (t,3) pushed out locally
+    (`muscle_cli.geometry.enclose.enclose`) wherever the reference surface ``RV`` (k,3) m, ``RF``
+    sticks out of it by more than ``tol`` m, until it is out by at most ``tol``. An isotropic
+    remesh erodes thin tips (each collapse of a tip edge moves the tip to the edge's midpoint, and
+    the projection back finds the side of the tip, not its end): the end of a tendon would be
+    missing from the cage. A push that would fold the surface is left out (the tip stays short,
+    its render vertices embedded by extrapolation and counted in the report)."""
+    from muscle_cli.errors import ComputeError
+    from muscle_cli.geometry.bvh import BVH
+    from muscle_cli.geometry.enclose import enclose
+    from muscle_cli.geometry.remesh import vertex_normals
+
+    phi = BVH.build(V, F).signed_distance(RV)[0]
+    far = phi > tol
+    if not far.any():
+        return V
+    P = RV[far] - tol * vertex_normals(RV, RF)[far]
+    try:
+        return enclose(V, F, P, 0.25 * tol).V
+    except ComputeError:
+        return V
 
 
 def h_for_faces(V: np.ndarray, F: np.ndarray, faces: int) -> float:
@@ -251,12 +339,13 @@ def h_for_faces(V: np.ndarray, F: np.ndarray, faces: int) -> float:
     return math.sqrt(4.0 * A / (math.sqrt(3.0) * faces))
 
 
-def surface_with_faces(V: np.ndarray, F: np.ndarray, faces: int) -> CageSurface:
-    """Cage surface with about ``faces`` triangles (within 10 %, two corrections at most)."""
-    h = h_for_faces(V, F, faces)
+def surface_with_faces(solid, faces: int) -> CageSurface:
+    """Cage surface with about ``faces`` triangles (within 10 %, two corrections at most) from a
+    `muscle_cli.geometry.solid.Solid`."""
+    h = h_for_faces(solid.V, solid.F, faces)
     best = None
     for _ in range(3):
-        cs = remesh_surface(V, F, h)
+        cs = remesh_surface(solid, h)
         if best is None or abs(len(cs.F) - faces) < abs(len(best.F) - faces):
             best = cs
         if abs(len(cs.F) / faces - 1) <= 0.10:
@@ -268,7 +357,9 @@ def surface_with_faces(V: np.ndarray, F: np.ndarray, faces: int) -> CageSurface:
 # --- hitting a target ----------------------------------------------------------------------------
 @dataclass
 class CageMesh:
-    """Result of `mesh_cage`: the tets, the surface they were made from and how it was chosen."""
+    """Result of `mesh_cage`: the tets, the surface they were made from and how it was chosen;
+    ``solid`` the input's `muscle_cli.geometry.solid.Solid` (None when the input surface was meshed
+    as it is) and ``slivers`` the sliver-removal figures (`improve_slivers`)."""
 
     X: np.ndarray
     T: np.ndarray
@@ -277,26 +368,35 @@ class CageMesh:
     tetgen_runs: int = 0
     log: list[str] = field(default_factory=list)
     timings: dict = field(default_factory=dict)   # seconds spent remeshing / in the mesher
+    solid: object = None
+    slivers: dict | None = None
+
+
+# the sliver pass aims above the 5 degrees tetra promises, so that a node it cannot move far still
+# leaves a margin (8: measured, it reaches every tet of the BodyParts3D muscles)
+SLIVER_TARGET_DEG = 8.0
 
 
 def mesh_cage(V: np.ndarray, F: np.ndarray, *, target_tets: int | None = None, max_volume: float | None = None,
               cage_faces: int | None = None, radius_edge: float = 1.5, min_dihedral: float = 10.0,
               mesher: str = "tetgen") -> CageMesh:
-    """Tet cage of the closed surface ``V`` (n,3) float64 m, ``F`` (t,3) int64.
+    """Tet cage of the surface ``V`` (n,3) float64 m, ``F`` (t,3) int64.
 
-    ``cage_faces``: remesh a copy of the surface to about that many triangles first.
-    ``max_volume`` (m^3): TetGen's volume bound. ``target_tets``: choose the cage surface's
-    resolution (unless ``cage_faces`` is given) and the volume bound so that the count lands
-    within +-15 % of it. With none of them the input surface is meshed as it is.
+    ``cage_faces``: a cage surface of about that many triangles, made from the input's solid
+    (`muscle_cli.geometry.solid`: winding-number inside/outside, so self-intersections and debris
+    shells do not matter). ``max_volume`` (m^3): TetGen's volume bound. ``target_tets``: choose the
+    cage surface's resolution (unless ``cage_faces`` is given) and the volume bound so that the
+    count lands within +-15 % of it. With none of them the input surface is meshed as it is (it
+    must then be clean). TetGen's slivers are then mended (`improve_slivers`).
     """
-    from muscle_cli.geometry.surface import signed_volume
-
     import time
+
+    from muscle_cli.geometry.surface import signed_volume
 
     vol = signed_volume(V, F)
     log: list[str] = []
     runs = 0
-    timings = {"remesh_s": 0.0, "mesher_s": 0.0}
+    timings = {"solid_s": 0.0, "remesh_s": 0.0, "mesher_s": 0.0, "slivers_s": 0.0}
 
     def tg(cs: CageSurface, mv: float | None, h: float | None = None):
         nonlocal runs
@@ -307,9 +407,23 @@ def mesh_cage(V: np.ndarray, F: np.ndarray, *, target_tets: int | None = None, m
         timings["mesher_s"] += time.perf_counter() - t0
         return out
 
+    solid = None
+
+    def get_solid(h: float):
+        nonlocal solid
+        # a grid too coarse for this edge length (by 2x: the search moves h by less than that on
+        # its way to the target), or not reaching far enough out, is rebuilt
+        if solid is None or rod_radius(h) > solid.pad or solid.voxel > 2.0 * solid_voxel_for(V, h):
+            t0 = time.perf_counter()
+            solid = solid_for(V, F, h)
+            timings["solid_s"] += time.perf_counter() - t0
+            log.append(f"solid on a {solid.voxel * 1000:.3g} mm grid, {len(solid.dropped)} level-set pieces dropped")
+        return solid
+
     def remesh_timed(h: float) -> CageSurface:
+        sol = get_solid(h)
         t0 = time.perf_counter()
-        cs = remesh_surface(V, F, h)
+        cs = remesh_surface(sol, h)
         timings["remesh_s"] += time.perf_counter() - t0
         return cs
 
@@ -329,8 +443,9 @@ def mesh_cage(V: np.ndarray, F: np.ndarray, *, target_tets: int | None = None, m
         return CageMesh(X, T, CageSurface(V, F, h, 0), None, runs, log, timings)
 
     if cage_faces:
+        sol = get_solid(h_for_faces(V, F, cage_faces))
         t0 = time.perf_counter()
-        cs = surface_with_faces(V, F, cage_faces)
+        cs = surface_with_faces(sol, cage_faces)
         timings["remesh_s"] += time.perf_counter() - t0
         log.append(f"cage surface remeshed to {len(cs.F)} faces (edge {cs.h * 1000:.3g} mm) for --cage-faces {cage_faces}")
     else:
@@ -338,28 +453,32 @@ def mesh_cage(V: np.ndarray, F: np.ndarray, *, target_tets: int | None = None, m
 
     if not target_tets:
         X, T = tg(cs, max_volume)
-        return CageMesh(X, T, cs, max_volume, runs, log, timings)
+        return mend_slivers(CageMesh(X, T, cs, max_volume, runs, log, timings, solid))
 
     # 1. the surface: fine enough to leave room below the target, coarse enough not to exceed it
-    X, T = tg(cs, None) if cs.h is not None or len(F) <= 4 * target_tets else (None, None)
+    X, T = tg(cs, None) if cs.h is not None else (None, None)
     if T is None or len(T) > (1 + AIM) * target_tets:
         if cage_faces:
             raise InputError(f"--cage-faces {cage_faces} gives {len(T)} tets, more than --target-tets {target_tets} "
                              "allows; pass fewer --cage-faces or leave it out")
         h = (TETS_PER_H3 * vol / (0.7 * target_tets)) ** (1 / 3)
-        for _ in range(5):
+        # thin parts cost more tets than the estimate assumes, so the search mostly coarsens h:
+        # the first grid is made for an edge 1.5x longer (not needlessly fine)
+        get_solid(1.5 * h)
+        for _ in range(6):
             cs = remesh_timed(h)
             X, T = tg(cs, None)
+            log.extend(f"cage surface {r} (retried)" for r in cs.rejected)
             log.append(f"cage surface edge {cs.h * 1000:.3g} mm -> {len(cs.F)} faces, {len(T)} tets without a volume bound")
             if (0.5 - AIM) * target_tets <= len(T) <= (1 + AIM) * target_tets:
                 break
             h *= (len(T) / (0.7 * target_tets)) ** (1 / 3)
     n0 = len(T)
     if abs(n0 / target_tets - 1) <= AIM:
-        return CageMesh(X, T, cs, None, runs, log, timings)
+        return mend_slivers(CageMesh(X, T, cs, None, runs, log, timings, solid))
     if n0 > target_tets:
         log.append(f"{n0} tets from the surface alone; closest reachable")
-        return CageMesh(X, T, cs, None, runs, log, timings)
+        return mend_slivers(CageMesh(X, T, cs, None, runs, log, timings, solid))
     # 2. the volume bound: log(count) is close to linear in log(max volume) with slope -1
     mv = 2.0 * vol / target_tets
     best = (abs(n0 / target_tets - 1), X, T, None)
@@ -380,7 +499,23 @@ def mesh_cage(V: np.ndarray, F: np.ndarray, *, target_tets: int | None = None, m
             slope = min(-0.3, max(-2.0, s))
         mv = math.exp(pts[-1][0] + (math.log(target_tets) - pts[-1][1]) / slope)
     _, X, T, mv = best
-    return CageMesh(X, T, cs, mv, runs, log, timings)
+    return mend_slivers(CageMesh(X, T, cs, mv, runs, log, timings, solid))
+
+
+def mend_slivers(cm: CageMesh, boundary_move: float = 0.25) -> CageMesh:
+    """``cm`` with TetGen's slivers mended in place (`improve_slivers`; ``boundary_move`` 0 keeps
+    the boundary where it is, as an enclosing cage needs), timed and logged."""
+    import time
+
+    from muscle_cli.geometry.tetimprove import improve_slivers
+
+    t0 = time.perf_counter()
+    cm.X, cm.slivers = improve_slivers(cm.X, cm.T, target_deg=SLIVER_TARGET_DEG, boundary_move=boundary_move)
+    cm.timings["slivers_s"] = cm.timings.get("slivers_s", 0.0) + time.perf_counter() - t0
+    sl = cm.slivers
+    cm.log.append(f"slivers: {sl['below_before']} tets under {SLIVER_TARGET_DEG:g} deg (min {sl['before_deg']:.2f}), "
+                  f"{sl['below_after']} after moving {sl['nodes_moved']} nodes (min {sl['after_deg']:.2f})")
+    return cm
 
 
 def _diag(V: np.ndarray) -> float:
