@@ -10,10 +10,12 @@ import json
 import os
 from pathlib import Path
 
+from muscle_cli.fmt import significant
+
 IMAGE_KEYS = ("preview", "plot")
 FIGURES = (  # (report key, label, format)
     ("tets", "tets", "{:d}"), ("nodes", "nodes", "{:d}"), ("volume_error", "volume vs surface", "{:+.2%}"),
-    ("steps", "steps", "{:d}"), ("steps_per_s", "steps/s", "{:.1f}"), ("converged", "all steps converged", "{}"),
+    ("steps", "steps", "{:d}"), ("steps_per_s", "steps/s", "sig3"), ("converged", "all steps converged", "{}"),
     ("volume_change", "volume change", "{:+.2%}"), ("max_abs_volume_change", "max |volume change|", "{:.2%}"),
     ("inverted_tets", "inverted tets", "{:d}"), ("hard_node_error_m", "hard nodes off target (m)", "{:.2g}"),
     ("max_penetration_m", "max penetration (mm)", "mm"), ("max_penetration_before_m", "penetration before (mm)", "mm"),
@@ -35,6 +37,8 @@ def _fmt(v, f) -> str:
         return f"{1e3 * v:.2f}"
     if f == "mm1":
         return f"{1e3 * v:.2f}"
+    if f == "sig3":
+        return significant(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else html.escape(str(v))
     if isinstance(v, dict):
         return ", ".join(f"{html.escape(str(k))} {_fmt(x, f)}" for k, x in v.items())
     try:

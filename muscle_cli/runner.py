@@ -40,6 +40,7 @@ from typing import Any
 
 from muscle_cli import __version__
 from muscle_cli.errors import InputError, MuscleError
+from muscle_cli.fmt import significant
 from muscle_cli.io.spec import Spec, Step, json_referenced_files, norm
 
 # Libraries whose version can change a step's numbers (TetGen's meshes, the solvers' round-off).
@@ -111,7 +112,7 @@ def format_figures(f: dict[str, Any]) -> str:
     parts = []
     for k, v in sorted(f.items(), key=lambda kv: FIGURE_KEYS.index(kv[0]) if kv[0] in FIGURE_KEYS else 99):
         if k == "steps_per_s":
-            parts.append(f"{v:.0f} steps/s")
+            parts.append(f"{significant(v)} steps/s")
         elif k.endswith("_m") and isinstance(v, float):
             parts.append(f"{k[:-2]} {v * 1e3:.3g} mm")
         elif k == "volume_change":

@@ -20,6 +20,7 @@ import numpy as np
 from muscle_cli.commands.options import common, log, overwrite_opt, preview_opt, report_opt, units_opt
 from muscle_cli.errors import ComputeError, InputError
 from muscle_cli.fem.colliders import SDFCollider, SurfaceCollider
+from muscle_cli.fmt import significant
 
 MATERIALS = ("stvk", "corotational", "fixed_corotated", "neohookean")
 
@@ -293,7 +294,7 @@ def command(cage_path, constraints_path, output, render_out, bones, muscles, mat
             outs.write(out_rep, lambda p: p.write_text(rep.to_text()))
         outs.commit()
     pen_s = ", ".join(f"{n} {b * 1e3:.2f} -> {a * 1e3:.2f} mm" for n, b, a in zip(cnames, pen_before, pen_after))
-    click.echo(f"{output}: {steps} steps in {run_s:.2f} s ({steps / max(run_s, 1e-9):.0f} steps/s); "
+    click.echo(f"{output}: {steps} steps in {run_s:.2f} s ({significant(steps / max(run_s, 1e-9))} steps/s); "
                f"volume change {100 * (v1 - v0) / v0:+.2f} %; inverted tets {rep['inverted_tets']}; "
                f"penetration {pen_s or 'no colliders'}; "
                f"{'all steps converged' if not unconverged else f'{len(unconverged)} steps did not converge'}")

@@ -18,6 +18,7 @@ import numpy as np
 
 from muscle_cli.commands.options import common, log, overwrite_opt, preview_opt, report_opt, units_opt
 from muscle_cli.errors import ComputeError, InputError
+from muscle_cli.fmt import significant
 
 MATERIALS = ("muscle", "stvk", "corotational", "fixed_corotated", "neohookean")
 
@@ -481,7 +482,7 @@ def command(cages, cage_names, constraints_path, activations, output, materials,
             raise
     vc = ", ".join(f"{n} {100 * v:+.2f} %" for n, v in rep["volume_change"].items())
     pen_s = "; ".join(f"{m}: " + ", ".join(f"{c} {d * 1e3:.2f} mm" for c, d in cols.items()) for m, cols in pen.items())
-    click.echo(f"{output}: {steps} steps, {len(snapshots)} frames in {run_s:.2f} s ({steps / max(run_s, 1e-9):.1f} steps/s); "
+    click.echo(f"{output}: {steps} steps, {len(snapshots)} frames in {run_s:.2f} s ({significant(steps / max(run_s, 1e-9))} steps/s); "
                f"volume change {vc}; inverted tets {rep['inverted_tets']}; "
                f"penetration {pen_s or 'no colliders'}; "
                f"{'all steps converged' if not unconverged else f'{len(unconverged)} steps did not converge'}")
