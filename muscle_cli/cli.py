@@ -52,7 +52,8 @@ def cli() -> None:
     """muscle: simulation-ready FEM muscles from template meshes, in batch.
 
     Every command reads and writes files (OBJ surfaces, VTU tet cages, JSON constraints and
-    reports); units are SI inside (m, kg, s, Pa), with --units for centimetre scenes.
+    reports); units are SI inside (m, kg, s, Pa), with --units for centimetre or millimetre
+    meshes (a VTU we wrote says its own unit, which later commands follow).
     Exit codes: 0 ok, 2 bad usage or input, 1 failure while computing.
     """
 

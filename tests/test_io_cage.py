@@ -46,7 +46,8 @@ def test_round_trip_with_fields_embedding_and_render(tmp_path, quad_cube):
     assert np.array_equal(r.render.vertices, render.vertices) and r.render.groups == render.groups
     # the same file opens with meshio alone (ParaView's reader is VTK's; pyvista uses it)
     m = meshio.read(p)
-    assert set(m.field_data) == {"embed_tet", "embed_weights"}
+    assert set(m.field_data) == {"units", "metres_per_unit", "embed_tet", "embed_weights"}
+    assert r.units == "m" and r.units_marked   # the marker every VTU we write carries (tests/test_units.py)
 
 
 def test_field_data_readable_by_vtk(tmp_path):

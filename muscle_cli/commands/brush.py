@@ -49,6 +49,7 @@ def command(input_path, output, center, radius, amount, direction, falloff, unit
     from muscle_cli.io.obj import units_scale
     from muscle_cli.io.report import Report
 
+    units = units or "m"  # surfaces carry no units marker: metres unless told
     s = units_scale(units)
     c = _vec(center, "--center") * s
     if not (radius > 0 and math.isfinite(radius)):

@@ -65,6 +65,7 @@ def check_cage(path: Path, units: str) -> list[str]:
         f"fibres {'yes' if c.fibre is not None else 'none (isotropic)'}; "
         f"regions belly {int((c.region == 0).sum())}, tendon {int((c.region == 1).sum())}",
         f"  render mesh {'embedded, ' + str(len(c.embed_tet)) + ' vertices' if c.render is not None else 'none (the boundary surface serves)'}",
+        f"  file units {c.units} ({'its field data units' if c.units_marked else '--units' if units else 'no units marker: metres'})",
     ]
     return lines
 
@@ -139,7 +140,8 @@ def command(files: tuple[str, ...], cage_path: str | None, allow_open: bool, uni
     """Validate input files and print a one-screen summary of each.
 
     Exits 2 on the first invalid file with a one-line message naming the file, the field and
-    what was expected.
+    what was expected. A VTU is read in the units its field data 'units' gives (a different
+    --units is an error).
 
     \b
     Examples:

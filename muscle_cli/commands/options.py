@@ -33,8 +33,11 @@ quiet_opt = click.option("-q", "--quiet", count=True, expose_value=False, is_eag
                          callback=_verbosity, help="Fewer messages (repeatable).")
 overwrite_opt = click.option("--overwrite", is_flag=True, default=False,
                              help="Replace existing output files (never an input).")
-units_opt = click.option("--units", type=click.Choice(list(UNITS)), default="m", show_default=True,
-                         help="Length unit of the mesh files; converted to metres inside and back on write.")
+# default None, so that a command can tell "not given" (follow a VTU's own units marker, else m)
+# from an explicit "m" (which a VTU marked in another unit contradicts: exit 2)
+units_opt = click.option("--units", type=click.Choice(list(UNITS)), default=None,
+                         help="Length unit of the mesh files; converted to metres inside and back on write. "
+                              "Default: what a VTU input says (its field data 'units'), else m.")
 report_opt = click.option("--report", "report_path", type=click.Path(dir_okay=False), default=None,
                           help="Write a JSON report of the run here.")
 preview_opt = click.option("--preview", "preview_path", type=click.Path(dir_okay=False), default=None,

@@ -30,12 +30,13 @@ def default_cache_dir() -> Path:
     return Path(base) / "muscle_cli" / "sdf"
 
 
-def other_surface(path: Path, units: str):
-    """(V, T) of another muscle's render surface at its current pose."""
+def other_surface(path: Path, units: str, units_from: str | None = None):
+    """(V, T) of another muscle's render surface at its current pose; its file must be in
+    ``units`` (a marker saying otherwise is an error naming --units, or ``units_from``)."""
     from muscle_cli.io.cage import boundary_faces
     from muscle_cli.io.meshes import read_cage_file
 
-    c = read_cage_file(path, units)
+    c = read_cage_file(path, units, units_from)
     if c.render is not None:
         return c.render_points(), c.render.triangles
     return c.points, boundary_faces(c.tets)
@@ -157,6 +158,8 @@ def command(cage_path, constraints_path, output, render_out, bones, muscles, mat
 
     rep = Report("place", units)
     cage = read_cage_file(cage_path, units)
+    units_from = None if units else str(cage_path)  # without --units the cage's units are the run's
+    units = rep["units"] = cage.units
     rep.input("cage", cage_path)
     cs = read_constraints(constraints_path)
     rep.input("constraints", constraints_path)
@@ -195,7 +198,7 @@ def command(cage_path, constraints_path, output, render_out, bones, muscles, mat
         from muscle_cli.geometry.bvh import BVH
 
         for mpath in muscles:
-            V, T = other_surface(Path(mpath), units)
+            V, T = other_surface(Path(mpath), units, units_from)
             rep.input(f"muscle:{Path(mpath).name}", mpath)
             colliders.append(SurfaceCollider(BVH.build(V, T), V))
             cnames.append(Path(mpath).stem)
@@ -267,7 +270,7 @@ def command(cage_path, constraints_path, output, render_out, bones, muscles, mat
             from muscle_cli.render import BELLY_PALE, BONE, place_preview
 
             scene = [(Path(b).stem, *_mesh_vt(b, units), BONE) for b in bones]
-            scene += [(Path(m).stem, *other_surface(Path(m), units), BELLY_PALE) for m in muscles]
+            scene += [(Path(m).stem, *other_surface(Path(m), units, units_from), BELLY_PALE) for m in muscles]
             d0, d1 = _depth(contact, cage.points, len(etet)), _depth(contact, x, len(etet))
             outs.write(out_png, lambda p: place_preview(p, cage.render_points(cage.points), cage.render_points(x),
                                                         render.triangles, d0, d1, scene, title=name))

@@ -38,6 +38,7 @@ def command(before, after, output, colliders, offset, epsilon, units, overwrite,
     from muscle_cli.io.obj import units_scale
     from muscle_cli.io.report import Report
 
+    units = units or "m"  # surfaces carry no units marker: metres unless told
     if offset < 0 or epsilon < 0:
         raise InputError("--offset and --epsilon must be >= 0")
     outs = Outputs(overwrite=overwrite, inputs=[before, after, *colliders])

@@ -189,8 +189,11 @@ def command(cages, cage_names, constraints_path, activations, output, materials,
 
     # muscles
     bodies = []
+    units_from = None  # without --units the first cage's units are the run's, and the others must agree
     for path, name in zip(cages, names):
-        cage = read_cage_file(path, units)
+        cage = read_cage_file(path, units, units_from)
+        if units is None:
+            units_from, units = str(path), cage.units
         rep.input(f"cage:{name}", path)
         from muscle_cli.io.cage import tet_signed_volumes
 
@@ -205,6 +208,7 @@ def command(cages, cage_names, constraints_path, activations, output, materials,
                              "muscle tetra on it, or pass --material " + f"{name}=stvk")
         etet, ew, rtri = render_embedding(cage)
         bodies.append(Body(name, Path(path), cage, cage.points.copy(), mats[name], act[name], etet, ew, rtri))
+    rep["units"] = units
     if cs is not None:
         rep.input("constraints", constraints_path)
         named = {c.muscle for c in cs.constraints if c.muscle is not None}

@@ -125,6 +125,7 @@ def command(surface, output, target_tets, max_volume, min_dihedral, radius_edge,
     from muscle_cli.io.cage import Cage, render_sidecar, write_cage
     from muscle_cli.io.report import Report, Timings
 
+    units = units or "m"  # surfaces carry no units marker: metres unless told
     rep = Report("tetra", units)  # its clock starts here: wall_time_s covers the whole command
     timings = Timings()
     lap = timings.lap

@@ -58,8 +58,8 @@ def _contain(c: dict) -> dict:
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
               help="New rest cage VTU; S2 goes next to it as NAME.render.obj.")
 @click.option("--falloff", "falloff_text", metavar="M|auto|none", default="auto", show_default=True,
-              help="Depth (in --units) below the surface at which an inner node stops following the sculpt "
-                   "(smoothstep); 'auto' = 1.25 x the depth of the deepest node, 'none' = no falloff.")
+              help="Depth (in the cage's units: --units, else its own marker) below the surface at which an "
+                   "inner node stops following the sculpt (smoothstep); 'auto' = 1.25 x the depth of the deepest node, 'none' = no falloff.")
 @click.option("--min-dihedral", type=click.FloatRange(min=0, max=60), default=5.0, show_default=True,
               help="A tet whose smallest dihedral angle falls below this (degrees) and below 0.8 of its value "
                    "before the wrap counts as degraded and is repaired, like an inverted one.")
@@ -97,8 +97,7 @@ def command(cage_path, s1_path, s2_path, output, falloff_text, min_dihedral, rep
     timings = Timings()
     lap = timings.lap
 
-    sc = units_scale(units)
-    falloff = _falloff(falloff_text, sc)
+    falloff = _falloff(falloff_text, 1.0)  # in --units: scaled to m once the cage says what they are
     check_suffix(cage_path, CAGE_FORMATS, "tet cage")
     inputs = [cage_path, str(render_sidecar(cage_path)), s1_path, s2_path]
     outs = Outputs(overwrite=overwrite, inputs=inputs)
@@ -111,6 +110,9 @@ def command(cage_path, s1_path, s2_path, output, falloff_text, min_dihedral, rep
 
     t0 = time.perf_counter()
     cage = read_cage_file(cage_path, units)
+    units = rep["units"] = cage.units  # --units, else the cage's own units marker, else m
+    sc = units_scale(units)
+    falloff = falloff if falloff is None else falloff * sc
     s1 = read_surface(s1_path, units, closed=False, what="surface (--from)")
     s2 = read_surface(s2_path, units, closed=False, what="surface (--to)")
     check_same_mesh(s1, s2, s1_path, s2_path, "--from before, --to after the sculpt")

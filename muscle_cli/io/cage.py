@@ -7,9 +7,9 @@ and 4 barycentric weights per render vertex, computed in the rest state) is stor
 data ``embed_tet`` / ``embed_weights``; the render mesh itself (the artist's OBJ with its faces,
 UVs and groups, at rest) travels as a sidecar ``NAME.render.obj`` next to ``NAME.vtu``.
 
-meshio reads VTU field data but does not write it, so `write_cage` lets meshio write the file
-and adds the ``<FieldData>`` block in VTK's own compressed binary encoding (the same one meshio
-uses for the other arrays); ParaView and meshio both read it back.
+Field data ``units`` (and ``metres_per_unit``) says in which unit the file's coordinates (points
+and ``rest``) are, as in every VTU we write (`muscle_cli.io.units`); the render sidecar is in the
+same unit. meshio reads VTU field data but does not write it: `muscle_cli.io.vtu.write_vtu` adds it.
 
 A bare VTU of points and tets from any mesher is a valid cage: fibres none (isotropic), every
 region belly, its boundary surface as the render mesh.
@@ -17,8 +17,6 @@ region belly, its boundary surface as the render mesh.
 
 from __future__ import annotations
 
-import base64
-import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -26,6 +24,7 @@ import numpy as np
 
 from muscle_cli.errors import InputError
 from muscle_cli.io.obj import ObjMesh, read_obj, units_scale
+from muscle_cli.io.units import file_units, marker_fields, read_marker
 
 RESERVED_POINT = {"rest"}
 RESERVED_CELL = {"fibre", "region"}
@@ -50,6 +49,8 @@ class Cage:
     embed_weights : (k, 4) float64, barycentric weights of each render vertex in its tet.
     render : the render mesh at rest (its ``vertices`` in metres), or None.
     point_data, cell_data : other arrays carried through unchanged ((n, ...) / (m, ...)).
+    units : the unit the file's coordinates were in (``read_cage``); ``units_marked``: whether
+        the file said so itself (field data ``units``) rather than --units or the default m.
     """
 
     points: np.ndarray
@@ -63,6 +64,8 @@ class Cage:
     point_data: dict[str, np.ndarray] = field(default_factory=dict)
     cell_data: dict[str, np.ndarray] = field(default_factory=dict)
     path: Path | None = None
+    units: str = "m"
+    units_marked: bool = False
 
     def __post_init__(self) -> None:
         self.points = np.ascontiguousarray(self.points, dtype=np.float64)
@@ -108,32 +111,14 @@ def boundary_faces(tets: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(faces[cnt[inv.reshape(-1)] == 1])
 
 
-# --- VTU field data, VTK's compressed binary encoding ---------------------------------------
-_VTK_TYPES = {np.dtype(np.float64): "Float64", np.dtype(np.float32): "Float32",
-              np.dtype(np.int64): "Int64", np.dtype(np.int32): "Int32", np.dtype(np.uint8): "UInt8"}
-
-
-def _field_array_xml(name: str, arr: np.ndarray) -> str:
-    arr = np.ascontiguousarray(arr)
-    if arr.dtype not in _VTK_TYPES:
-        arr = arr.astype(np.float64)
-    ncomp = 1 if arr.ndim == 1 else int(np.prod(arr.shape[1:]))
-    raw = arr.tobytes()
-    block = 32768
-    blocks = [raw[i:i + block] for i in range(0, len(raw), block)] or [b""]
-    comp = [zlib.compress(b) for b in blocks]
-    last = len(blocks[-1])
-    header = np.array([len(blocks), block, last] + [len(c) for c in comp], dtype=np.uint32)
-    payload = base64.b64encode(header.tobytes()).decode() + base64.b64encode(b"".join(comp)).decode()
-    return (f'<DataArray type="{_VTK_TYPES[arr.dtype]}" Name="{name}" NumberOfComponents="{ncomp}" '
-            f'NumberOfTuples="{len(arr)}" format="binary">\n{payload}\n</DataArray>\n')
-
-
 def write_cage(path: str | Path, cage: Cage, units: str = "m", render_path: str | Path | None = None) -> None:
-    """Write ``cage`` as VTU at ``path`` and, when it has a render mesh, the sidecar OBJ at
-    ``render_path`` (default `render_sidecar(path)`). Positions are written in ``units``.
+    """Write ``cage`` as VTU at ``path`` and, when it has a render mesh and ``render_path`` is
+    given, the sidecar OBJ there (`render_sidecar(path)` is where readers look for it). Positions
+    are written in ``units``, which the file's field data ``units`` records.
     Not atomic by itself: commands write through `muscle_cli.io.atomic.Outputs`."""
     import meshio
+
+    from muscle_cli.io.vtu import write_vtu
 
     scale = units_scale(units)
     for nm, arr in (("points", cage.points), ("rest", cage.rest)):
@@ -147,24 +132,24 @@ def write_cage(path: str | Path, cage: Cage, units: str = "m", render_path: str 
     if cage.fibre is not None:
         cell_data["fibre"] = [np.asarray(cage.fibre, dtype=np.float64)]
     mesh = meshio.Mesh(cage.points / scale, [("tetra", cage.tets)], point_data=point_data, cell_data=cell_data)
-    p = Path(path)
-    meshio.write(p, mesh, file_format="vtu")
-    fields = {}
+    fields = marker_fields(units)
     if cage.embed_tet is not None:
         fields["embed_tet"] = np.asarray(cage.embed_tet, dtype=np.int64)
         fields["embed_weights"] = np.asarray(cage.embed_weights, dtype=np.float64)
-    if fields:
-        text = p.read_text()
-        tag = "<UnstructuredGrid>"
-        i = text.index(tag) + len(tag)
-        block = "\n<FieldData>\n" + "".join(_field_array_xml(k, v) for k, v in fields.items()) + "</FieldData>"
-        p.write_text(text[:i] + block + text[i:])
+    write_vtu(path, mesh, fields)
     if cage.render is not None and render_path is not None:
         Path(render_path).write_text(cage.render.to_text(units), encoding="utf-8", errors="surrogateescape")
 
 
-def read_cage(path: str | Path, units: str = "m", *, with_render: bool = True) -> Cage:
-    """Read a cage VTU (any VTU/VTK/MSH with tetra cells) and its render sidecar if present.
+def read_cage(path: str | Path, units: str | None = None, *, with_render: bool = True,
+              units_from: str | None = None) -> Cage:
+    """Read a cage VTU (any VTU/VTK/MSH with tetra cells) and its render sidecar if present,
+    positions converted to metres.
+
+    ``units``: the unit the caller works in, or None to follow the file: its field data
+    ``units``, else metres. A file that says another unit than ``units`` is an `InputError`
+    naming the file, its unit and ``--units`` (or ``units_from``, the file the caller's units
+    come from; see `muscle_cli.io.units.file_units`). The unit read in is ``Cage.units``.
 
     Raises `InputError` naming the file and the field for: a missing file, no tetra cells,
     non-finite coordinates, tets referencing missing nodes, degenerate or mixed-orientation
@@ -174,13 +159,17 @@ def read_cage(path: str | Path, units: str = "m", *, with_render: bool = True) -
     import meshio
 
     p = Path(path)
-    scale = units_scale(units)
+    if units is not None:
+        units_scale(units)  # an unknown unit is an error before the file is read
     if not p.is_file():
         raise InputError(f"{p}: no such file")
     try:
         m = meshio.read(p)
     except Exception as e:  # meshio raises many types; all mean "not a readable mesh"
         raise InputError(f"{p}: cannot read as a tet mesh ({type(e).__name__}: {' '.join(str(e).split())[:200]})") from None
+    marker = read_marker(m.field_data, p)
+    units = file_units(p, marker, units, units_from)
+    scale = units_scale(units)
     blocks = [i for i, c in enumerate(m.cells) if c.type == "tetra"]
     if not blocks:
         kinds = sorted({c.type for c in m.cells}) or ["none"]
@@ -244,7 +233,7 @@ def read_cage(path: str | Path, units: str = "m", *, with_render: bool = True) -
         if k not in RESERVED_CELL:
             cell_data[k] = np.concatenate([np.asarray(m.cell_data[k][i]) for i in blocks])
     cage = Cage(pts * scale, tets, rest=rest, fibre=fibre, region=region,
-                point_data=point_data, cell_data=cell_data, path=p)
+                point_data=point_data, cell_data=cell_data, path=p, units=units, units_marked=marker is not None)
 
     et = m.field_data.get("embed_tet")
     ew = m.field_data.get("embed_weights")

@@ -5,7 +5,8 @@ Layout under the output folder::
 
     NAME.pvd                 the index (time of every frame)
     NAME/NAME.0000.vtu ...   the cage per frame: points, point data rest and displacement,
-                             cell data fibre, region, activation, fibre_stretch, stress_vm (Pa)
+                             cell data fibre, region, activation, fibre_stretch, stress_vm (Pa),
+                             field data units (lengths in --units, see muscle_cli.io.units)
     NAME/NAME.0000.obj ...   the render mesh per frame (the input OBJ's faces, UVs, groups kept)
 
 The USD cache (usd-core's ``pxr``) holds one ``UsdGeom.Mesh`` per muscle under ``/muscles`` with
@@ -29,15 +30,19 @@ def frame_name(name: str, i: int, ext: str) -> str:
 
 
 def write_frame_vtu(path: Path, x, tets, rest, cell_data: dict, units: str = "m") -> None:
-    """One cage frame: x (n,3) m, tets (m,4) int64, rest (n,3) m; cell_data name -> (m,) or (m,3)."""
+    """One cage frame: x (n,3) float64 m, tets (m,4) int64, rest (n,3) float64 m; cell_data name ->
+    (m,) or (m,3) arrays. Lengths are written in ``units``, which the field data ``units`` records."""
     import meshio
+
+    from muscle_cli.io.units import marker_fields
+    from muscle_cli.io.vtu import write_vtu
 
     s = 1.0 / units_scale(units)
     cd = {k: [np.asarray(v)] for k, v in cell_data.items()}
     m = meshio.Mesh(np.asarray(x) * s, [("tetra", np.asarray(tets, dtype=np.int64))],
                     point_data={"rest": np.asarray(rest) * s, "displacement": (np.asarray(x) - rest) * s},
                     cell_data=cd)
-    meshio.write(str(path), m, file_format="vtu")
+    write_vtu(path, m, marker_fields(units))
 
 
 def pvd_text(entries: list[tuple[float, str]]) -> str:

@@ -28,11 +28,13 @@ def check_suffix(path: str | Path, formats: dict[str, str], what: str) -> str:
     return suf
 
 
-def read_surface(path: str | Path, units: str = "m", *, closed: bool = True, what: str = "surface") -> ObjMesh:
-    """Read a surface mesh and validate it (`validate_surface`): finite, non-degenerate and, when
-    ``closed``, watertight, manifold, consistently and outwardly oriented."""
+def read_surface(path: str | Path, units: str | None = "m", *, closed: bool = True, what: str = "surface") -> ObjMesh:
+    """Read a surface mesh in ``units`` (None: metres; these formats carry no unit) and validate
+    it (`validate_surface`): finite, non-degenerate and, when ``closed``, watertight, manifold,
+    consistently and outwardly oriented."""
     from muscle_cli.geometry.surface import validate_surface
 
+    units = units or "m"
     p = Path(path)
     suf = check_suffix(p, SURFACE_FORMATS, what)
     if not p.is_file():
@@ -70,12 +72,13 @@ def write_surface(path: str | Path, mesh: ObjMesh, units: str | None = None) -> 
                  file_format={".stl": "stl", ".ply": "ply", ".off": "off"}[suf])
 
 
-def read_cage_file(path: str | Path, units: str = "m"):
-    """Read a tet cage by suffix (see `muscle_cli.io.cage.read_cage`)."""
+def read_cage_file(path: str | Path, units: str | None = None, units_from: str | None = None):
+    """Read a tet cage by suffix (see `muscle_cli.io.cage.read_cage`: ``units`` None follows the
+    file's own units marker, else metres; ``Cage.units`` is the unit it was read in)."""
     from muscle_cli.io.cage import read_cage
 
     check_suffix(path, CAGE_FORMATS, "tet cage")
-    return read_cage(path, units)
+    return read_cage(path, units, units_from=units_from)
 
 
 def check_same_mesh(s1, s2, path1, path2, hint: str = "") -> None:

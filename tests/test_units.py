@@ -1,0 +1,234 @@
+"""Length units through the pipeline: the units marker every VTU carries (field data ``units``),
+and commands that follow it or refuse a contradicting --units.
+
+Millimetre inputs are the sample brachialis written in mm (as real scan data is, e.g.
+BodyParts3D).
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import meshio
+import numpy as np
+import pytest
+
+from conftest import SAMPLE
+from muscle_cli.errors import InputError
+from muscle_cli.io.cage import Cage, read_cage, render_sidecar, write_cage
+from muscle_cli.io.obj import UNITS, read_obj
+from muscle_cli.io.units import marker_fields, read_marker
+
+TET = np.array([[0, 1, 2, 3], [1, 2, 3, 4]])
+X = np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.0, 0.1, 0.0], [0.0, 0.0, 0.1], [0.1, 0.1, 0.1]])
+# Coordinates go through one division by the unit's scale on write and one multiplication on
+# read: each is correctly rounded, so the round trip is within 2 ulp, 4.4e-16 relative
+ROUND_TRIP_RTOL = 4.4e-16
+
+
+def _bare_cage(path: Path, points: np.ndarray) -> None:
+    """A VTU from another tool: points and tets, no field data."""
+    meshio.write(path, meshio.Mesh(points, [("tetra", TET)]))
+
+
+# --- the marker -----------------------------------------------------------------------------
+@pytest.mark.parametrize("units", list(UNITS))
+def test_marker_round_trip(tmp_path, units):
+    p = tmp_path / "c.vtu"
+    write_cage(p, Cage(X, TET, rest=X * 0.9), units=units)
+    m = meshio.read(p)
+    assert bytes(m.field_data["units"].astype(np.uint8).ravel()).decode() == units
+    assert m.field_data["metres_per_unit"].ravel().tolist() == [UNITS[units]]
+    assert read_marker(m.field_data, p) == units
+    c = read_cage(p)                             # no units given: the file's marker is followed
+    assert c.units == units and c.units_marked
+    np.testing.assert_allclose(c.points, X, rtol=ROUND_TRIP_RTOL, atol=0)
+    np.testing.assert_allclose(c.rest, X * 0.9, rtol=ROUND_TRIP_RTOL, atol=0)
+    np.testing.assert_array_equal(m.points, X / UNITS[units])   # the file itself is in its units
+    assert read_cage(p, units).units == units    # the same unit given explicitly agrees
+
+
+def test_marker_is_read_by_vtk_as_paraview_does(tmp_path):
+    vtk = pytest.importorskip("vtk")
+    p = tmp_path / "c.vtu"
+    write_cage(p, Cage(X, TET), units="mm")
+    r = vtk.vtkXMLUnstructuredGridReader()
+    r.SetFileName(str(p))
+    r.Update()
+    fd = r.GetOutput().GetFieldData()
+    a = fd.GetAbstractArray("units")
+    assert bytes(int(a.GetVariantValue(i).ToInt()) for i in range(a.GetNumberOfValues())).decode() == "mm"
+    assert fd.GetAbstractArray("metres_per_unit").GetVariantValue(0).ToDouble() == 0.001
+    assert r.GetOutput().GetNumberOfPoints() == len(X)
+
+
+def test_marker_contradicting_units_is_an_input_error(tmp_path):
+    p = tmp_path / "c.vtu"
+    write_cage(p, Cage(X, TET), units="mm")
+    with pytest.raises(InputError) as e:
+        read_cage(p, "m")
+    assert str(e.value) == (f"{p}: its coordinates are in mm (field data 'units'), not in --units m; expected "
+                            "--units mm, or no --units (the file says its units)")
+    with pytest.raises(InputError, match=r"not in cm like first\.vtu; expected every cage of one run in the same units"):
+        read_cage(p, "cm", units_from="first.vtu")
+
+
+def test_markerless_vtu_reads_as_metres_or_in_units(tmp_path):
+    p = tmp_path / "bare.vtu"
+    _bare_cage(p, X)
+    c = read_cage(p)
+    assert c.units == "m" and not c.units_marked
+    np.testing.assert_array_equal(c.points, X)
+    c = read_cage(p, "cm")                       # no marker to contradict: --units applies, as before
+    assert c.units == "cm" and not c.units_marked
+    np.testing.assert_allclose(c.points, X * 0.01, rtol=ROUND_TRIP_RTOL, atol=0)
+
+
+@pytest.mark.parametrize("fields, expected", [
+    ({"units": np.frombuffer(b"km", dtype=np.uint8)}, "field data 'units' is 'km'; expected the ASCII codes of one of m, cm, mm"),
+    ({"units": np.array([1.5])}, "field data 'units' is 1 values of type float64"),
+    ({**marker_fields("mm"), "metres_per_unit": np.array([0.01])},
+     "field data 'metres_per_unit' is [0.01] but 'units' says mm; expected [0.001]"),
+])
+def test_bad_marker_is_an_input_error(fields, expected):
+    with pytest.raises(InputError, match=re.escape(expected)):
+        read_marker(fields, "f.vtu")
+
+
+def test_frames_carry_the_marker(tmp_path):
+    from muscle_cli.io.frames import write_frame_vtu
+
+    p = tmp_path / "f.vtu"
+    write_frame_vtu(p, X * 1.1, TET, X, {"activation": np.zeros(2)}, units="cm")
+    c = read_cage(p)
+    assert c.units == "cm" and c.units_marked
+    np.testing.assert_allclose(c.points, X * 1.1, rtol=ROUND_TRIP_RTOL, atol=0)
+
+
+# --- commands: the mm chain ----------------------------------------------------------------
+@pytest.fixture(scope="module")
+def mm_cage(tmp_path_factory):
+    """The sample brachialis as a millimetre OBJ, and its cage made with --units mm."""
+    from muscle_cli.cli import main
+
+    d = tmp_path_factory.mktemp("mm")
+    (d / "brachialis_mm.obj").write_text(read_obj(SAMPLE / "brachialis.obj").to_text("mm"))
+    try:
+        main(["tetra", str(d / "brachialis_mm.obj"), "--units", "mm", "-o", str(d / "brachialis.vtu"),
+              "--target-tets", "400", "-q"])
+    except SystemExit as e:
+        assert e.code == 0
+    return d / "brachialis.vtu"
+
+
+def test_tetra_in_mm_writes_a_mm_cage_and_sidecar(mm_cage):
+    m = meshio.read(mm_cage)
+    assert read_marker(m.field_data, mm_cage) == "mm"
+    c = read_cage(mm_cage)
+    # the sidecar is in mm too: read in mm it is the sample brachialis in metres, up to the
+    # shortest-repr text of the mm values (exact) and the m -> mm -> m scaling (2 ulp of 0.3 m)
+    np.testing.assert_allclose(c.render.vertices, read_obj(SAMPLE / "brachialis.obj").vertices, rtol=0, atol=1e-16)
+    assert 0.2 < np.ptp(m.points[:, 2]) / 1000 < 0.21    # the file's numbers are mm: 203 mm long
+
+
+def test_place_follows_the_cage_units_without_units(cli, mm_cage, tmp_path):
+    out, obj, rep = tmp_path / "brachialis_placed.vtu", tmp_path / "placed.obj", tmp_path / "r.json"
+    (tmp_path / "humerus_mm.obj").write_text(read_obj(SAMPLE / "humerus.obj").to_text("mm"))
+    r = cli("place", mm_cage, "--constraints", SAMPLE / "place_brachialis.json", "--bone", tmp_path / "humerus_mm.obj",
+            "-o", out, "--render-out", obj, "--report", rep, "--steps", "2",
+            "--material", "fixed_corotated")  # as pipelines/arm.yaml: StVK inverts this thin muscle's tets
+    assert r.code == 0, r.err
+    report = json.loads(rep.read_text())
+    assert report["units"] == "mm"
+    placed = read_cage(out)
+    assert placed.units == "mm" and placed.units_marked
+    # the bone was read in mm like the cage: the brachialis sinks 2.5 mm into it by design
+    # (sample_data/arm.json); the SDF's trilinear value at the render vertices is within a
+    # voxel's fraction of that. Read in metres the bone would be 313 m long, nowhere near it
+    assert 0.0015 < report["max_penetration_before_m"]["humerus_mm"] < 0.0035
+    # --render-out is in mm: read in mm it is the placed render mesh in metres, to the OBJ text's
+    # shortest repr (exact) and the mm scaling (a few ulp of 0.34 m)
+    np.testing.assert_allclose(read_obj(obj, "mm").vertices, placed.render_points(), rtol=0, atol=1e-15)
+    # the rest sidecar is written back in the mm it was read in: unchanged lines byte for byte
+    assert render_sidecar(out).read_text() == render_sidecar(mm_cage).read_text()
+
+
+def test_place_refuses_units_that_contradict_the_cage(cli, mm_cage, tmp_path):
+    r = cli("place", mm_cage, "--constraints", SAMPLE / "place_brachialis.json", "-o", tmp_path / "p.vtu",
+            "--steps", "1", "--units", "m")
+    assert r.code == 2
+    assert r.err.strip().splitlines() == [
+        f"muscle place: error: {mm_cage}: its coordinates are in mm (field data 'units'), not in --units m; "
+        "expected --units mm, or no --units (the file says its units)"]
+    assert not (tmp_path / "p.vtu").exists()
+    r = cli("place", mm_cage, "--constraints", SAMPLE / "place_brachialis.json", "-o", tmp_path / "p.vtu",
+            "--steps", "1", "--units", "mm")
+    assert r.code == 0, r.err                    # the same unit, given explicitly, is fine
+
+
+def test_other_cages_must_be_in_the_run_units(cli, mm_cage, tmp_path):
+    m_cage = tmp_path / "brachialis_m.vtu"
+    write_cage(m_cage, read_cage(mm_cage), units="m")
+    r = cli("place", mm_cage, "--constraints", SAMPLE / "place_brachialis.json", "--muscle", m_cage,
+            "-o", tmp_path / "p.vtu", "--steps", "1")
+    assert r.code == 2 and (f"{m_cage}: its coordinates are in m (field data 'units'), not in mm like {mm_cage}"
+                            in r.err), r.err
+    r = cli("simulate", mm_cage, m_cage, "--material", "stvk", "--activation", "0", "--duration", "0.01",
+            "-o", tmp_path / "sim")
+    assert r.code == 2 and f"{m_cage}: its coordinates are in m (field data 'units'), not in mm like {mm_cage}" in r.err
+
+
+def test_simulate_frames_are_in_the_cage_units(cli, mm_cage, tmp_path):
+    r = cli("simulate", mm_cage, "--material", "stvk", "--activation", "0", "--duration", "0.02", "--dt", "0.01",
+            "-o", tmp_path / "sim", "-q")
+    assert r.code == 0, r.err
+    cage = read_cage(mm_cage)
+    frame = tmp_path / "sim" / "brachialis" / "brachialis.0000.vtu"
+    m = meshio.read(frame)
+    assert read_marker(m.field_data, frame) == "mm"
+    # frame 0 is the cage as read: its mm numbers are the cage's metres / 0.001, to 1 ulp each way
+    np.testing.assert_allclose(m.points * 0.001, cage.points, rtol=ROUND_TRIP_RTOL, atol=0)
+    obj = read_obj(tmp_path / "sim" / "brachialis" / "brachialis.0000.obj", "mm")
+    np.testing.assert_allclose(obj.vertices, cage.render_points(), rtol=0, atol=1e-15)  # as in the place test
+    assert json.loads((tmp_path / "sim" / "report.json").read_text())["units"] == "mm"
+    r = cli("check", frame)
+    assert r.code == 0 and "file units mm (its field data units)" in r.out
+
+
+def test_check_reports_the_units_it_read_a_cage_in(cli, mm_cage, tmp_path):
+    r = cli("check", mm_cage)
+    assert r.code == 0 and "  file units mm (its field data units)" in r.out.splitlines()
+    r = cli("check", "--units", "cm", mm_cage)
+    assert r.code == 2 and "not in --units cm" in r.err
+    bare = tmp_path / "bare.vtu"
+    _bare_cage(bare, X)
+    r = cli("check", bare)
+    assert r.code == 0 and "  file units m (no units marker: metres)" in r.out.splitlines()
+    r = cli("check", "--units", "cm", bare)
+    assert r.code == 0 and "  file units cm (--units)" in r.out.splitlines()
+
+
+def test_wrap_follows_the_cage_units(cli, mm_cage, tmp_path):
+    side = render_sidecar(mm_cage)
+    r = cli("wrap", mm_cage, "--from", side, "--to", side, "-o", tmp_path / "w.vtu", "--falloff", "5",
+            "--report", tmp_path / "w.json")
+    assert r.code == 0, r.err
+    rep = json.loads((tmp_path / "w.json").read_text())
+    assert rep["units"] == "mm" and rep["falloff_m"] == 0.005   # --falloff 5 in the cage's mm
+    assert read_cage(tmp_path / "w.vtu").units == "mm"
+
+
+def test_a_spec_passes_units_and_the_next_step_follows_the_marker(cli, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    Path("b_mm.obj").write_text(read_obj(SAMPLE / "brachialis.obj").to_text("mm"))
+    Path("s.yaml").write_text("version: 1\nsteps:\n"
+                              "  - run: tetra\n    tag: cage\n    in: b_mm.obj\n    out: out/b.vtu\n"
+                              "    target-tets: 200\n    units: mm\n"
+                              "  - run: check\n    in: ${cage.out}\n    stdout: out/check.txt\n")
+    r = cli("run", "s.yaml", "--dry-run")
+    assert r.code == 0 and "muscle tetra b_mm.obj -o out/b.vtu --target-tets 200 --units mm --overwrite" in r.out, r.out
+    r = cli("run", "s.yaml")
+    assert r.code == 0, r.err
+    assert "  file units mm (its field data units)" in Path("out/check.txt").read_text().splitlines()
