@@ -1,13 +1,14 @@
 """Length units through the pipeline: the units marker every VTU carries (field data ``units``),
-and commands that follow it or refuse a contradicting --units.
+commands that follow it or refuse a contradicting --units, and the size sanity warning.
 
 Millimetre inputs are the sample brachialis written in mm (as real scan data is, e.g.
-BodyParts3D).
+BodyParts3D); the real humerus from BodyParts3D is used where it is available.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import re
 from pathlib import Path
 
@@ -19,8 +20,11 @@ from conftest import SAMPLE
 from muscle_cli.errors import InputError
 from muscle_cli.io.cage import Cage, read_cage, render_sidecar, write_cage
 from muscle_cli.io.obj import UNITS, read_obj
-from muscle_cli.io.units import marker_fields, read_marker
+from muscle_cli.io.units import (BODY_PART_MAX_M, BODY_PART_MIN_M, marker_fields, read_marker, size_warning,
+                                 suggest_units)
 
+REAL = Path(os.environ.get("MUSCLE_REAL_DATA", "/work/shared/real/bodyparts3d"))
+HUMERUS_STL = REAL / "FMA23130.stl"   # right humerus, STL in mm, 307.5 mm along z
 TET = np.array([[0, 1, 2, 3], [1, 2, 3, 4]])
 X = np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.0, 0.1, 0.0], [0.0, 0.0, 0.1], [0.1, 0.1, 0.1]])
 # Coordinates go through one division by the unit's scale on write and one multiplication on
@@ -140,6 +144,7 @@ def test_place_follows_the_cage_units_without_units(cli, mm_cage, tmp_path):
             "-o", out, "--render-out", obj, "--report", rep, "--steps", "2",
             "--material", "fixed_corotated")  # as pipelines/arm.yaml: StVK inverts this thin muscle's tets
     assert r.code == 0, r.err
+    assert "long" not in r.err                   # the mm bone read in mm is a bone's size: no warning
     report = json.loads(rep.read_text())
     assert report["units"] == "mm"
     placed = read_cage(out)
@@ -232,3 +237,81 @@ def test_a_spec_passes_units_and_the_next_step_follows_the_marker(cli, tmp_path,
     r = cli("run", "s.yaml")
     assert r.code == 0, r.err
     assert "  file units mm (its field data units)" in Path("out/check.txt").read_text().splitlines()
+
+
+# --- the size sanity warning --------------------------------------------------------------------
+@pytest.mark.parametrize("length_m, units, expected", [
+    (307.0, "m", "mm"),        # a 307 mm humerus read as m: mm gives 0.307 m
+    (30.0, "m", "cm"),         # a 30 cm bone read as m: cm gives 0.3 m, nearer the middle than mm's 0.03 m
+    (3.07e-4, "mm", "m"),      # a 0.307 m bone read as mm
+    (0.00307, "cm", "m"),      # 0.307 m read as cm is 3.07 mm, in range: suggest_units is asked anyway
+    (1e7, "m", None),          # 10,000 km: no unit makes it a body part
+])
+def test_suggest_units(length_m, units, expected):
+    assert suggest_units(length_m, units) == expected
+
+
+def _box(L: float) -> np.ndarray:
+    """(2, 3) float64 m: two corners of a box whose longest side, L m, is along z."""
+    return np.array([[0.0, 0.0, 0.0], [L / 3, L / 2, L]])
+
+
+def test_size_warning_bounds_and_messages():
+    box = _box
+    assert size_warning("f.obj", box(BODY_PART_MIN_M), "m") is None
+    assert size_warning("f.obj", box(BODY_PART_MAX_M), "m") is None
+    assert size_warning("f.obj", box(0.307), "m") is None
+    assert size_warning("f.obj", box(307.0), "m") == "f.obj: 307 m long: did you mean --units mm?"
+    assert size_warning("f.obj", box(3.07e-4), "mm") == "f.obj: 0.307 mm long: did you mean --units m?"
+    assert size_warning("f.vtu", box(307.0), "m", marked=True) == (
+        "f.vtu: 307 m long (its field data 'units' says m): was it made from a mesh in mm without --units mm?")
+    assert size_warning("f.obj", box(2e7), "m") == ("f.obj: 20000000 m long: expected a body part between 1 mm and "
+                                                    "10 m; check the file's units")
+
+
+def _check_stderr_lines(r) -> list[str]:
+    return [ln for ln in r.err.splitlines() if ln.strip()]
+
+
+@pytest.mark.skipif(not HUMERUS_STL.is_file(), reason=f"the BodyParts3D humerus is not at {HUMERUS_STL} "
+                    "(set MUSCLE_REAL_DATA to the folder holding FMA23130.stl)")
+def test_real_mm_humerus_warns_without_units_and_not_with_mm(cli):
+    r = cli("check", HUMERUS_STL)
+    assert r.code == 0 and "surface OK" in r.out
+    assert _check_stderr_lines(r) == [f"muscle check: {HUMERUS_STL}: 307 m long: did you mean --units mm?"]
+    r = cli("check", "--units", "mm", HUMERUS_STL)
+    assert r.code == 0 and "surface OK" in r.out and _check_stderr_lines(r) == []
+
+
+def test_mm_surface_warns_in_check_and_in_commands_once(cli, tmp_path):
+    """The same case without the real data: the sample humerus written in mm, as STL."""
+    hum = read_obj(SAMPLE / "humerus.obj")
+    stl = tmp_path / "humerus_mm.stl"
+    meshio.write(stl, meshio.Mesh(hum.vertices * 1000, [("triangle", hum.triangles)]), file_format="stl",
+                 binary=True)  # as BodyParts3D's (meshio's ASCII-STL reader warns about its own size probe)
+    r = cli("check", stl)
+    assert r.code == 0 and _check_stderr_lines(r) == [f"muscle check: {stl}: 313 m long: did you mean --units mm?"]
+    r = cli("check", "--units", "mm", stl)
+    assert r.code == 0 and _check_stderr_lines(r) == []
+    # a command that reads one file twice (here a collider given twice; place reads a bone for its
+    # SDF and again for its preview) says it once
+    r = cli("sculpt-resolve", SAMPLE / "brachialis.obj", SAMPLE / "brachialis.obj", "-o", tmp_path / "r.obj",
+            "--collider", stl, "--collider", stl)
+    assert r.code == 0, r.err
+    assert r.err.count(f"{stl}: 313 m long: did you mean --units mm?") == 1
+
+
+def test_sample_data_does_not_warn(cli):
+    files = sorted(SAMPLE.glob("*.obj"))
+    assert len(files) == 4
+    r = cli("check", *files)
+    assert r.code == 0 and r.out.count("surface OK") == 4 and _check_stderr_lines(r) == []
+
+
+def test_a_marked_cage_of_the_wrong_size_says_how_it_was_made(cli, tmp_path):
+    p = tmp_path / "big.vtu"
+    write_cage(p, Cage(X * 3070, TET), units="m")   # 307 m: a mm mesh tetrahedralised without --units mm
+    r = cli("check", p)
+    assert r.code == 0 and _check_stderr_lines(r) == [
+        f"muscle check: {p}: 307 m long (its field data 'units' says m): was it made from a mesh in mm without "
+        "--units mm?"]

@@ -141,7 +141,8 @@ def command(files: tuple[str, ...], cage_path: str | None, allow_open: bool, uni
 
     Exits 2 on the first invalid file with a one-line message naming the file, the field and
     what was expected. A VTU is read in the units its field data 'units' gives (a different
-    --units is an error).
+    --units is an error); a mesh whose size is not a body part's (1 mm to 10 m) in the units it
+    is read in is warned about, with the --units that would fit.
 
     \b
     Examples:

@@ -24,7 +24,7 @@ import numpy as np
 
 from muscle_cli.errors import InputError
 from muscle_cli.io.obj import ObjMesh, read_obj, units_scale
-from muscle_cli.io.units import file_units, marker_fields, read_marker
+from muscle_cli.io.units import file_units, marker_fields, read_marker, warn_size
 
 RESERVED_POINT = {"rest"}
 RESERVED_CELL = {"fibre", "region"}
@@ -149,7 +149,8 @@ def read_cage(path: str | Path, units: str | None = None, *, with_render: bool =
     ``units``: the unit the caller works in, or None to follow the file: its field data
     ``units``, else metres. A file that says another unit than ``units`` is an `InputError`
     naming the file, its unit and ``--units`` (or ``units_from``, the file the caller's units
-    come from; see `muscle_cli.io.units.file_units`). The unit read in is ``Cage.units``.
+    come from; see `muscle_cli.io.units.file_units`). The unit read in is ``Cage.units``. A
+    cage whose size is not a body part's is warned about (`muscle_cli.io.units.size_warning`).
 
     Raises `InputError` naming the file and the field for: a missing file, no tetra cells,
     non-finite coordinates, tets referencing missing nodes, degenerate or mixed-orientation
@@ -234,6 +235,7 @@ def read_cage(path: str | Path, units: str | None = None, *, with_render: bool =
             cell_data[k] = np.concatenate([np.asarray(m.cell_data[k][i]) for i in blocks])
     cage = Cage(pts * scale, tets, rest=rest, fibre=fibre, region=region,
                 point_data=point_data, cell_data=cell_data, path=p, units=units, units_marked=marker is not None)
+    warn_size(p, X, units, marked=marker is not None)
 
     et = m.field_data.get("embed_tet")
     ew = m.field_data.get("embed_weights")

@@ -31,8 +31,10 @@ def check_suffix(path: str | Path, formats: dict[str, str], what: str) -> str:
 def read_surface(path: str | Path, units: str | None = "m", *, closed: bool = True, what: str = "surface") -> ObjMesh:
     """Read a surface mesh in ``units`` (None: metres; these formats carry no unit) and validate
     it (`validate_surface`): finite, non-degenerate and, when ``closed``, watertight, manifold,
-    consistently and outwardly oriented."""
+    consistently and outwardly oriented. A surface whose size is not a body part's in ``units``
+    is warned about (`muscle_cli.io.units.size_warning`: "did you mean --units mm?")."""
     from muscle_cli.geometry.surface import validate_surface
+    from muscle_cli.io.units import warn_size
 
     units = units or "m"
     p = Path(path)
@@ -54,6 +56,8 @@ def read_surface(path: str | Path, units: str | None = "m", *, closed: bool = Tr
         V = np.asarray(m.points, dtype=np.float64)[:, :3] * units_scale(units)
         mesh = ObjMesh.from_triangles(V, np.concatenate(tris), units=units)
         mesh.path = p
+    # before validating: an invalid surface (which tetra --repair may still mend) is warned about too
+    warn_size(p, mesh.vertices, units)
     validate_surface(mesh.vertices, mesh.triangles, str(p), closed=closed, face_of_triangle=mesh.triangle_face)
     return mesh
 
