@@ -182,3 +182,109 @@ def test_lazy_contact_equals_querying_every_vertex():
     # laziness: about 5 % of the brute-force queries here (74,695 of 1,508,760); 25 % leaves room
     # for any change of the walk while failing if vertices were queried wholesale
     assert term.queries < 0.25 * brute_queries, (term.queries, brute_queries)
+
+
+def _ramped_term(ramp=0.2):
+    """A box cage with random embedded points against the plane z = 0.05: about half of the
+    points start inside the 3 mm hull (some inside the plane's solid too)."""
+    X, T = box_tets(2, 2, 2, size=(0.1, 0.1, 0.1))
+    rng = np.random.default_rng(1)
+    tet, w = _embedded(X, T, rng, k=60)
+    term = ContactTerm(T, tet, w, [Plane(0.05)], offset=0.003, stiffness=700.0, h=0.01, ramp=ramp, x0=X)
+    return X, T, rng, term
+
+
+def test_ramp_starts_each_inside_vertex_on_its_own_hull():
+    """At the start, a vertex that starts inside the hull has its own offset equal to its phi
+    (no force); the offsets grow by smoothstep to the hull's and stay there; the start-inside
+    figures are those of the points."""
+    X, T, rng, term = _ramped_term()
+    p0 = term.points(X)
+    phi0 = p0[:, 2] - 0.05
+    inside = phi0 < 0.003
+    assert 10 < inside.sum() < 50
+    si = term.start_inside[0]
+    assert si["vertices"] == inside.sum()
+    assert si["max_depth_in_hull_m"] == pytest.approx(0.003 - phi0.min(), rel=1e-14)
+    assert si["max_depth_m"] == pytest.approx(max(0.0, -phi0.min()), rel=1e-14)
+    term.begin_step(X, 0.01, 0.0)             # a step ending at t0: the offsets are the start phis
+    g = np.zeros_like(X)
+    e, _ = term.add(X, g, None)
+    # every start-inside vertex sits exactly on its hull: no energy, no force (the offsets are
+    # the phis themselves, so pen = phi - phi = 0 exactly)
+    assert e == 0.0 and not np.any(g)
+    f = term.facts[0]
+    for t1, s in ((0.05, 0.15625), (0.1, 0.5), (0.2, 1.0), (0.7, 1.0)):
+        # smoothstep 3u^2 - 2u^3 at u = t / 0.2: 0.15625 at u = 1/4, 1/2 at the middle, 1 at the end
+        assert term.ramp_fraction(t1) == pytest.approx(s, rel=1e-15)
+        term.begin_step(X, 0.01, t1)
+        want = np.where(inside, phi0 + (0.003 - phi0) * s, 0.003)
+        assert np.allclose(f.dv, want, rtol=0, atol=1e-17)   # the same formula: rounding only
+    assert np.all(f.dv == 0.003)                 # after the ramp: exactly the hull's offset
+
+
+def test_ramp_zero_is_the_plain_penalty_bit_for_bit():
+    """ramp = 0 and a finished ramp give the same energy and gradient, to the bit, as the plain
+    term (every offset is the hull's: the same arithmetic)."""
+    X, T, rng, plain = _ramped_term(ramp=0.0)
+    _, _, _, ramped = _ramped_term(ramp=0.2)
+    x = X + rng.normal(scale=0.002, size=X.shape)
+    plain.begin_step(X, 0.01, 0.5)
+    ramped.begin_step(X, 0.01, 0.5)
+    for t in (plain, ramped):
+        t.begin_iteration(x, 0.5)
+    g1, g2 = np.zeros_like(x), np.zeros_like(x)
+    e1, b1 = plain.add(x, g1, None)
+    e2, b2 = ramped.add(x, g2, None)
+    assert e1 == e2 and np.array_equal(g1, g2)
+    assert all(np.array_equal(a[1], b[1]) for a, b in zip(b1, b2))
+    assert plain.start_inside[0]["vertices"] == 0      # ramp 0: nothing eased out
+
+
+def test_ramped_contact_derivatives_match_finite_differences():
+    """Mid-ramp (per-vertex offsets between the start phis and the hull's), the gradient is the
+    energy's and, against a plane, the Gauss-Newton Hessian is exact."""
+    X, T, rng, term = _ramped_term()
+    term.begin_step(X, 0.01, 0.07)
+    f = term.facts[0]
+    assert np.any((f.dv > f.phi0.min()) & (f.dv < 0.003))    # offsets really between
+    x = X + rng.normal(scale=0.002, size=X.shape)
+    term.begin_iteration(x, 0.07)
+    g = np.zeros_like(x)
+    e, blocks = term.add(x, g, None)
+    assert term.active_count > 5 and e == pytest.approx(term.energy(x), rel=1e-14)
+    # central differences with step 1e-7 m, as in the unramped test: the energy is quadratic in
+    # x between activations, so the truncation error is round-off (~1e-16 E / 1e-7), far below
+    # 1e-6 of the gradient's scale
+    fd = np.zeros_like(x)
+    eps = 1e-7
+    for i in range(len(x)):
+        for d in range(3):
+            xp, xm = x.copy(), x.copy()
+            xp[i, d] += eps
+            xm[i, d] -= eps
+            fd[i, d] = (term.energy(xp) - term.energy(xm)) / (2 * eps)
+    assert np.max(np.abs(fd - g)) < 1e-6 * np.max(np.abs(g))
+    n = len(x)
+    H = np.zeros((3 * n, 3 * n))
+    for tidx, B in blocks:
+        for t_, b in zip(tidx, B):
+            dofs = (3 * T[t_][:, None] + np.arange(3)).ravel()
+            H[np.ix_(dofs, dofs)] += b
+    v = rng.normal(size=3 * n)
+    gp, gm = np.zeros_like(x), np.zeros_like(x)
+    term.add((x.ravel() + 1e-7 * v).reshape(-1, 3), gp, None)
+    term.add((x.ravel() - 1e-7 * v).reshape(-1, 3), gm, None)
+    Hv = (gp - gm).ravel() / 2e-7
+    # the gradient is linear in x while no vertex crosses its offset within +-1e-7 m (none does
+    # for this seed): the difference is round-off of the gradient (~1e-16 |g| / 1e-7)
+    assert np.max(np.abs(Hv - H @ v)) < 1e-5 * np.max(np.abs(H @ v))
+
+
+def test_ramp_needs_the_start_and_a_time():
+    X, T = box_tets(1, 1, 1, size=(0.1, 0.1, 0.1))
+    tet, w = np.array([0]), np.array([[0.25, 0.25, 0.25, 0.25]])
+    with pytest.raises(ValueError, match="ramp > 0 needs the initial positions x0"):
+        ContactTerm(T, tet, w, [Plane(0.0)], offset=0.001, stiffness=10.0, ramp=0.1)
+    with pytest.raises(ValueError, match="ramp: expected a time >= 0 s, got -1"):
+        ContactTerm(T, tet, w, [Plane(0.0)], offset=0.001, stiffness=10.0, ramp=-1.0, x0=X)

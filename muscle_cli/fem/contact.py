@@ -25,6 +25,21 @@ when its bound drops to the offset, so each evaluation touches about the vertice
 (~100 on the sample arm, against 5,000 render vertices) and the result is exactly the full sum.
 Queries are bounded by ``R`` and, for BVH colliders, start from the vertex's previous closest
 triangle; a miss whose sign the bound cannot settle is queried again without a bound.
+
+Contacts that start inside (``ramp`` > 0). A render vertex that starts at ``phi0 < delta``
+(inside the offset hull: scan data overlaps its bones, a template sinks into its neighbour)
+would feel ``k (delta - phi0)`` at once: with the default 2,000 N/m and a vertex 1 mm inside,
+2 N on a vertex of ~10 mg, and a thousand such vertices store ~1 mJ of spring energy that the
+first implicit step turns into a fling of the whole muscle (the real biceps of issue #14 moved
+16 mm on average for a 5 mm manipulator move). So each such vertex gets its own offset
+``delta_i(t) = phi0 + (delta - phi0) s((t - t0) / ramp)``, ``s(u) = 3u^2 - 2u^3`` clamped to
+[0, 1] (smoothstep: the hull starts on the vertex and grows to ``delta`` at zero rate at both
+ends, so nothing is kicked at the start or when the ramp ends), and ``delta`` from ``t0 +
+ramp`` on; the vertex is eased out at a rate of at most ``1.5 (delta - phi0) / ramp``. The
+offset is taken at the step's end time ``t1`` and held for the step, so the energy stays one
+fixed function per step. ``delta_i <= delta``, so the queries' proofs of being outside
+(against ``delta``) still hold. Every other vertex has ``delta`` throughout (the paper's hull);
+``ramp`` = 0 is the plain penalty, bit for bit.
 """
 
 from __future__ import annotations
@@ -99,28 +114,29 @@ def _record(J, PQ, PHI, SQ, lip, R, bound, ref_p, seed, UNK):
 
 
 @njit(cache=True)
-def _actives(PHI, delta, A):
-    """Indices n with PHI[n] < delta (or nan) to ``A``; returns how many."""
+def _actives(PHI, J, DV, A):
+    """Indices n with PHI[n] below the offset ``DV[J[n]]`` of their vertex (or nan) to ``A``;
+    returns how many."""
     na = 0
     for n in range(PHI.shape[0]):
-        if not PHI[n] >= delta:
+        if not PHI[n] >= DV[J[n]]:
             A[na] = n
             na += 1
     return na
 
 
 @njit(cache=True)
-def _energy_and_spread(A, PQ, PHI, G, ids, nodes, w, k, delta, kc, NF, PS, want, grad, B):
+def _energy_and_spread(A, PQ, PHI, G, ids, nodes, w, k, DA, kc, NF, PS, want, grad, B):
     """Energy (J) of the active vertices (``A``: indices into the query arrays; ``ids`` their
-    render vertex ids) and, when ``want``: their gradient spread to the cage nodes (``grad``
-    (n,3) N) and Gauss-Newton blocks ``B`` (a,12,12): ``f = -k pen n (+ kc d n_f)``,
-    ``B = (w w^T) (x) (k n n^T (+ kc n_f n_f^T))``; damping (``kc`` > 0) with the start
-    normals ``NF`` (a,3) and start positions ``PS`` (a,3)."""
+    render vertex ids; ``DA`` (a,) m their offsets) and, when ``want``: their gradient spread
+    to the cage nodes (``grad`` (n,3) N) and Gauss-Newton blocks ``B`` (a,12,12): ``f = -k pen
+    n (+ kc d n_f)``, ``pen = DA - phi``, ``B = (w w^T) (x) (k n n^T (+ kc n_f n_f^T))``;
+    damping (``kc`` > 0) with the start normals ``NF`` (a,3) and start positions ``PS`` (a,3)."""
     e = 0.0
     for a in range(A.shape[0]):
         n = A[a]
         i = ids[a]
-        pen = delta - PHI[n]
+        pen = DA[a] - PHI[n]
         e += 0.5 * k * (pen * pen)
         dd = 0.0
         if kc != 0.0:
@@ -165,6 +181,9 @@ class _Facts:
         self.nstart = np.zeros((len(elig), 3))    # damping: the normal at the step's start
         self.nvalid = np.zeros(len(elig), dtype=bool)
         self.known = False                        # bounds set (`ContactTerm._first_bounds`)
+        self.dv = np.empty(len(elig))             # each vertex's offset for the step, m
+        self.ramped = np.zeros(0, dtype=np.int64)  # indices into elig of vertices that start inside
+        self.phi0 = np.zeros(0)                   # their phi at the start, m
         # query work arrays
         self.J = np.empty(len(elig), dtype=np.int64)
         self.PQ = np.empty((len(elig), 3))
@@ -182,14 +201,17 @@ class ContactTerm:
     learn only that they are that far, which keeps them unqueried until they have moved
     about a margin). ``exclude``: per collider (or one for all) a (k,) bool mask of render
     vertices that never collide with it (e.g. at attachments: a tendon glued to the bone it
-    inserts on must not be pushed off it).
+    inserts on must not be pushed off it). ``ramp`` (s, >= 0): vertices inside the hull at the
+    initial positions ``x0`` (n,3) m and time ``t0`` (s) are eased out to it over ``ramp``
+    seconds (module doc); ``start_inside`` then says, per collider, how many and how deep.
     """
 
     name = "contact"
     node_blocks = False   # its Hessian lives in tet blocks only
 
     def __init__(self, tets, embed_tet, embed_weights, colliders, offset: float, stiffness: float,
-                 damping: float = 0.0, h: float = 0.01, margin: float | None = None, names=None, exclude=None):
+                 damping: float = 0.0, h: float = 0.01, margin: float | None = None, names=None, exclude=None,
+                 ramp: float = 0.0, x0=None, t0: float = 0.0):
         self.tets = np.ascontiguousarray(tets, dtype=np.int64)
         self.etet = np.ascontiguousarray(embed_tet, dtype=np.int64)
         self.w = np.ascontiguousarray(embed_weights, dtype=np.float64)
@@ -213,6 +235,58 @@ class ContactTerm:
         self.started = False
         self.queries = 0           # vertex queries so far (all colliders)
         self.active_count = 0
+        if not (ramp >= 0.0 and math.isfinite(ramp)):
+            raise ValueError(f"ramp: expected a time >= 0 s, got {ramp}")
+        self.ramp = float(ramp)
+        self.t0 = float(t0)
+        for f in self.facts:
+            f.dv[:] = self.delta
+        if self.ramp > 0.0:
+            if x0 is None:
+                raise ValueError("ramp > 0 needs the initial positions x0")
+            self._start_inside(x0)
+
+    def _start_inside(self, x0) -> None:
+        """The vertices inside the hull at x0 (n,3) m and t0, per collider, and their phi there
+        (every eligible vertex queried once, exactly)."""
+        P0 = self.points(x0)
+        for col, f in zip(self.colliders, self.facts):
+            if hasattr(col, "begin_step"):   # a keyed bone's pose, another body's surface, at t0
+                col.begin_step(np.ascontiguousarray(x0, dtype=np.float64), self.t0)
+            if not len(f.elig):
+                continue
+            phi = np.asarray(col.phi_grad(P0[f.elig])[0], dtype=np.float64)
+            f.ramped = np.flatnonzero(phi < self.delta).astype(np.int64)
+            f.phi0 = np.ascontiguousarray(phi[f.ramped])
+
+    @property
+    def start_inside(self) -> list[dict]:
+        """Per collider: render vertices inside the offset hull at the start that the ramp eases
+        out (``vertices``), the deepest one's depth below the hull (``max_depth_in_hull_m``,
+        delta - phi0) and inside the collider (``max_depth_m``, -phi0, 0 when none is inside)."""
+        out = []
+        for f in self.facts:
+            d = self.delta - f.phi0
+            out.append({"vertices": int(len(f.ramped)), "max_depth_in_hull_m": float(d.max()) if len(d) else 0.0,
+                        "max_depth_m": float(max(0.0, -f.phi0.min())) if len(d) else 0.0})
+        return out
+
+    def ramp_fraction(self, t: float) -> float:
+        """s((t - t0) / ramp) in [0, 1]: how far the start-inside vertices' offsets have grown
+        from their initial phi to delta at time t s (1 without a ramp)."""
+        if self.ramp <= 0.0:
+            return 1.0
+        u = min(max((t - self.t0) / self.ramp, 0.0), 1.0)
+        return u * u * (3.0 - 2.0 * u)
+
+    def _set_offsets(self, t1) -> None:
+        """Each eligible vertex's offset for a step ending at t1 (s; None: the start)."""
+        if self.ramp <= 0.0:
+            return
+        s = self.ramp_fraction(self.t0 if t1 is None else float(t1))
+        for f in self.facts:
+            if len(f.ramped):
+                f.dv[f.ramped] = self.delta if s >= 1.0 else f.phi0 + (self.delta - f.phi0) * s
 
     def points(self, x: np.ndarray, idx=None) -> np.ndarray:
         """(k,3) m: render vertex positions for cage positions x (n,3) m (those of ``idx`` only)."""
@@ -230,8 +304,10 @@ class ContactTerm:
         for the step (``begin_step(x_n, t1)``); what they moved since the last step
         (``moved_since(snapshot)``, m, an upper bound over the collider) lowers every vertex's
         bound. With damping, the step's start positions (the normals there are taken when a
-        vertex first needs one)."""
+        vertex first needs one). With a ramp, the offsets of the vertices that started inside,
+        at t1."""
         self.h = float(h)
+        self._set_offsets(t1)
         for ci, col in enumerate(self.colliders):
             if hasattr(col, "begin_step"):
                 col.begin_step(x_n, t1)
@@ -313,7 +389,7 @@ class ContactTerm:
             if nq == 0:
                 continue
             phi, g = self._query(ci, nq)
-            na = _actives(phi, self.delta, f.A)
+            na = _actives(phi, f.J, f.dv, f.A)
             if na:
                 A = f.A[:na]
                 yield ci, A, f.elig[f.J[A]], phi, g
@@ -334,8 +410,9 @@ class ContactTerm:
         e = 0.0
         for ci, A, ids, phi, g in self._inside(x):
             kc, NF, PS = self._damping(ci, A, ids)
-            e += _energy_and_spread(A, self.facts[ci].PQ, phi, g, ids, self.nodes, self.w, self.k, self.delta, kc, NF,
-                                    PS, False, self._none3, self._none12)
+            f = self.facts[ci]
+            e += _energy_and_spread(A, f.PQ, phi, g, ids, self.nodes, self.w, self.k, f.dv[f.J[A]], kc, NF, PS, False,
+                                    self._none3, self._none12)
         return e
 
     def add(self, x, grad, node_blocks):
@@ -345,8 +422,9 @@ class ContactTerm:
         for ci, A, ids, phi, g in self._inside(x):
             kc, NF, PS = self._damping(ci, A, ids)
             B = np.empty((len(A), 12, 12))
-            e += _energy_and_spread(A, self.facts[ci].PQ, phi, g, ids, self.nodes, self.w, self.k, self.delta, kc, NF,
-                                    PS, True, grad, B)
+            f = self.facts[ci]
+            e += _energy_and_spread(A, f.PQ, phi, g, ids, self.nodes, self.w, self.k, f.dv[f.J[A]], kc, NF, PS, True,
+                                    grad, B)
             blocks.append((self.etet[ids], B))
             active += len(A)
         self.active_count = active
