@@ -271,3 +271,143 @@ def test_large_prescribed_jump_recovers_with_substeps():
     st = s.step()
     assert st.substeps > 1 and st.inverted == 0
     assert np.array_equal(s.x[hard], targets(0.01))
+
+
+# -- rest: the lowest natural frequency and the settle criterion ------------------------------
+def _bar(E=1e5, rho=1000.0, scale=1.0, **kw):
+    X, T = box_tets(6, 1, 1, size=(0.3 * scale, 0.05 * scale, 0.05 * scale))
+    fixed = np.flatnonzero(X[:, 0] < 1e-12)
+    return X, T, fixed, _solver(X, T, "stvk", E=E, rho=rho, hard=fixed, targets=lambda _t: X[fixed], **kw)
+
+
+def _discrete_lowest(s):
+    """The lowest sqrt(eigenvalue) of (K, M) at rest on the free DOFs, by a dense solver."""
+    import scipy.linalg as sla
+
+    g = s.groups[0]
+    _, _, H = K.element_terms(s.X, s.tets, s.Dm_inv, s.vol, g.mat_id, g.params, want_hessian=True, project=False,
+                              parallel=False)
+    Kd = np.zeros((3 * s.n, 3 * s.n))
+    for e, tet in enumerate(s.tets):
+        dofs = (3 * tet[:, None] + np.arange(3)).ravel()
+        Kd[np.ix_(dofs, dofs)] += H[e]
+    f = s.free
+    return math.sqrt(sla.eigh(Kd[np.ix_(f, f)], np.diag(s.mass_dof[f]), eigvals_only=True)[0])
+
+
+def test_lowest_frequency_is_the_discrete_eigenvalue_and_scales_like_sqrt_e_over_rho_over_length():
+    """Inverse iteration gives the lowest eigenvalue of the discrete (K, M) (a dense eigensolver's)
+    and the frequency scales as sqrt(E / rho) / size, as a natural frequency must."""
+    X, T, fixed, s = _bar()
+    w = s.lowest_frequency()
+    # 40 inverse iterations with the two lowest (bending) modes 1 : 1 here; the Rayleigh
+    # quotient of a nearly converged iterate is exact to its squared error: 1e-9 is round-off
+    # of the solves with room
+    assert w == pytest.approx(_discrete_lowest(s), rel=1e-9)
+    # exact scalings of the discrete problem (K linear in E, M in rho; K ~ size, M ~ size^3):
+    # equal up to the round-off of the iterations (1e-9 as above)
+    assert _bar(E=4e5)[3].lowest_frequency() == pytest.approx(2 * w, rel=1e-9)
+    assert _bar(rho=250.0)[3].lowest_frequency() == pytest.approx(2 * w, rel=1e-9)
+    assert _bar(scale=2.0)[3].lowest_frequency() == pytest.approx(w / 2, rel=1e-9)
+
+
+def test_lowest_frequency_of_a_free_body_is_undefined_and_leaves_the_run_alone():
+    """Nothing holding the body: free rigid motions, no lowest frequency (nan). Computing it
+    mid-run changes nothing in the trajectory, to the bit."""
+    X, T = box_tets(2, 1, 1, size=(0.2, 0.1, 0.1))
+    assert math.isnan(_solver(X, T, "stvk").lowest_frequency())
+
+    def run(probe):
+        X, T, fixed, s = _bar(dt=0.01, newton=4, damping_stiffness=0.01)
+        s.x[:, 1] += 0.01 * (X[:, 0] / 0.3) ** 2
+        out = []
+        for i in range(8):
+            if probe and i in (0, 3):
+                s.lowest_frequency()
+            s.step()
+            out.append(s.x.copy())
+        return out
+
+    assert all(np.array_equal(a, b) for a, b in zip(run(False), run(True)))
+
+
+def _stats(times, speeds, converged=True):
+    from muscle_cli.fem.integrate import StepStats
+
+    return [StepStats(time=t, iterations=1, converged=converged, step_norm=0.0, residual=0.0, energy=0.0,
+                      elastic_energy=0.0, kinetic_energy=0.5 * v * v, inverted=0, substeps=1, line_search_cuts=0,
+                      max_speed=v) for t, v in zip(times, speeds)]
+
+
+def test_settle_watch_needs_a_quiet_half_period_after_the_drive_stops():
+    from muscle_cli.fem.integrate import SettleWatch
+
+    dt, omega, tol = 0.01, math.pi / 0.1, 1e-3          # window pi / omega = 0.1 s = 10 steps
+    limit = omega * tol
+    times = dt * np.arange(1, 61)
+    speeds = np.where(times < 0.3 + 1e-12, 10 * limit, 0.5 * limit)   # loud until 0.3 s, then quiet
+    speeds[35] = 2 * limit                                           # one loud step at t = 0.36 s
+    w = SettleWatch(quiet_from=0.2, omega=omega, tol_m=tol, quasistatic=False, dt=dt)
+    first = next(i for i, st in enumerate(_stats(times, speeds)) if w.add(st))
+    # quiet from the step ending at 0.37 s on: 10 quiet steps end at t = 0.46 s
+    assert times[first] == pytest.approx(0.46) and w.window == pytest.approx(0.1) and w.n_win == 10
+    v = w.verdict()
+    assert v["settled"] and "reason" not in v and v["speed_limit_m_per_s"] == pytest.approx(limit)
+    assert v["max_speed_in_window_m_per_s"] == pytest.approx(0.5 * limit)
+    # speeds before quiet_from never count, even quiet ones: the drive has not stopped
+    w = SettleWatch(quiet_from=0.45, omega=omega, tol_m=tol, quasistatic=False, dt=dt)
+    calm = _stats(times, np.full(len(times), 0.1 * limit))
+    first = next(i for i, st in enumerate(calm) if w.add(st))
+    assert times[first] == pytest.approx(0.55)                       # steps ending 0.46 ... 0.55 s
+    # too short, too loud, ended early, undefined frequency: not settled, and it says why
+    w = SettleWatch(quiet_from=0.2, omega=omega, tol_m=tol, quasistatic=False, dt=dt)
+    for st in calm[:25]:
+        w.add(st)
+    assert w.verdict()["reason"] == "only 0.05 s after the last key and the contact ramp, less than the 0.1 s window"
+    w = SettleWatch(quiet_from=0.2, omega=omega, tol_m=tol, quasistatic=False, dt=dt)
+    for st in _stats(times, np.full(len(times), 3 * limit)):
+        w.add(st)
+    assert w.verdict()["reason"] == "max speed 0.0942 m/s in the last 0.1 s, above 0.0314 m/s"
+    w = SettleWatch(quiet_from=0.7, omega=omega, tol_m=tol, quasistatic=False, dt=dt)
+    for st in calm:
+        w.add(st)
+    assert w.verdict()["reason"].startswith("the run ended at t=0.6 s, before the manipulators")
+    w = SettleWatch(quiet_from=0.0, omega=float("nan"), tol_m=tol, quasistatic=False, dt=dt)
+    assert not any(w.add(st) for st in calm) and "no lowest natural frequency" in w.verdict()["reason"]
+    assert "lowest_frequency_rad_per_s" not in w.verdict() and "window_s" not in w.verdict()
+    # quasistatic: a converged step after the drive stopped
+    w = SettleWatch(quiet_from=0.2, omega=float("nan"), tol_m=tol, quasistatic=True, dt=dt)
+    flags = [w.add(st) for st in _stats(times, np.zeros(len(times)))]
+    assert flags.index(True) == 19 and w.verdict()["settled"]        # the step ending at 0.2 s
+
+
+def test_settled_means_the_motion_left_is_within_the_tolerance():
+    """The criterion's promise, checked on a real run: a bent bar (fixed at one end) swings back
+    with light Rayleigh damping; once the watch says settled, no node moves more than the
+    tolerance from there to a time long after (the state it settles to). And not long before:
+    the remaining motion at the step the watch says settled is above a tenth of the tolerance
+    half a window earlier (it does not wait for nothing)."""
+    from muscle_cli.fem.integrate import SettleWatch
+
+    X, T, fixed, s = _bar(dt=0.005, newton=4, damping_stiffness=0.002, damping_mass=2.0)
+    s.x[:, 1] += 0.01 * (X[:, 0] / 0.3) ** 2                   # 1 cm tip deflection, released
+    omega = s.lowest_frequency()
+    tol = 1e-5                                                   # m: 1e-3 of a 1 cm swing
+    w = SettleWatch(quiet_from=0.0, omega=omega, tol_m=tol, quasistatic=False, dt=0.005)
+    xs, at = [], None
+    for i in range(4000):
+        st = s.step()
+        xs.append(s.x.copy())
+        if at is None and w.add(st):
+            at = i
+        if at is not None and i > at + 2 * w.n_win and i * 0.005 > 8.0:
+            break
+    assert at is not None, "never settled"
+    rest = xs[-1]
+    left = np.max(np.linalg.norm(xs[at] - rest, axis=1))
+    # the promise itself, no slack (measured: 4.8e-6 m left, at 9.9 s)
+    assert left <= tol, (left, tol)
+    before = np.max(np.linalg.norm(xs[at - w.n_win // 2] - rest, axis=1))
+    # not absurdly cautious: half a window earlier the motion left was not yet 10x below the
+    # tolerance (measured 8.2e-6 m: the criterion waits about one more half swing)
+    assert before > 0.1 * tol, (before, tol)

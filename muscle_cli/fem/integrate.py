@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 from typing import Callable, Protocol
 
 import numpy as np
+import scipy.sparse as sp
 from numba import njit
 
 from muscle_cli.errors import ComputeError
@@ -175,6 +176,17 @@ def _kinetic(x, v, mass_nodes):
     return 0.5 * ke, bad
 
 
+@njit(cache=True)
+def _max_speed(v):
+    """The largest node speed |v_i| (m/s) of velocities v (n,3) m/s (nan if any is not finite)."""
+    big = 0.0
+    for i in range(v.shape[0]):
+        s2 = v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1] + v[i, 2] * v[i, 2]
+        if not s2 <= big:      # also takes a nan
+            big = s2
+    return math.sqrt(big)
+
+
 log = logging.getLogger("muscle_cli")
 TRACE = 5   # `-vv`: one line per Newton iteration
 
@@ -259,6 +271,7 @@ class StepStats:
     line_search_cuts: int
     phases: dict = field(default_factory=dict)
     step_doubling: float = float("nan")  # with step(estimate=True): max node |x(dt) - x(2 x dt/2)| / L
+    max_speed: float = 0.0        # the largest node speed at the end of the step, m/s
 
 
 class Solver:
@@ -537,6 +550,68 @@ class Solver:
     def inverted_count(self, x) -> int:
         return int(count_inverted(np.ascontiguousarray(x), self.tets))
 
+    def lowest_frequency(self, iterations: int = 40) -> float:
+        """The lowest natural angular frequency (rad/s) of the body at rest with its hard and
+        unused nodes held: ``K u = w^2 M u`` with K the elastic stiffness at the rest shape plus
+        the per-node blocks of the terms that pull both ways (soft springs, sliding's normal
+        springs, at their current state); contact is left out, since it only pushes (a muscle
+        can always move away from what it touches, so contact can only make motion stiffer).
+
+        By inverse iteration from a fixed start vector (reproducible): the Rayleigh quotient of
+        every iterate lies between the lowest eigenvalue and the ones it has not yet filtered
+        out, so after ``iterations`` solves it is the lowest one, or, when the lowest modes are
+        nearly degenerate, one of them, which is as good for a time scale. NaN when that
+        stiffness is singular (nothing holds the body: it has free rigid motions) or nothing is
+        free. Evaluates the element terms at the rest shape (the solver's state is untouched;
+        its cached element evaluation is dropped and redone by the next step)."""
+        if self.nf == 0:
+            return float("nan")
+        t0 = time.perf_counter()
+        self._el_kept = None
+        for gi, g in enumerate(self.groups):
+            prep, out = self._prepared(gi, g, self.t, True)
+            K.element_terms_prepared(self.X, prep, True, self.parallel, *out)
+        self._el_kept = None
+        H = np.empty(self.red.nnz)
+        A.fill_csr(self._red_scatter_el, self._hess_e, H)
+        if self._node_terms:
+            nb = np.zeros((self.n, 3, 3))
+            g = np.zeros((self.n, 3))
+            for term in self.terms:
+                if getattr(term, "node_blocks", True):
+                    term.begin_iteration(self.x, self.t)
+                    term.add(self.x, g, nb)
+            self._add_blocks(H, nb, [])
+        Kr = sp.csr_matrix((H, self.red.indices, self.red.indptr), shape=(self.nf, self.nf))
+        if self.lumped:
+            m = self.mass_dof[self.free]
+
+            def mass(u):
+                return m * u
+        else:
+            Mr = sp.csr_matrix((self._M_red_data, self.red.indices, self.red.indptr), shape=(self.nf, self.nf))
+
+            def mass(u):
+                return Mr @ u
+        u = np.random.default_rng(0).standard_normal(self.nf)
+        lam = float("nan")
+        for _ in range(iterations):
+            Mu = mass(u)
+            w = self.solver.solve(H, Mu)
+            if not np.all(np.isfinite(w)):
+                return float("nan")
+            den = float(w @ mass(w))
+            if not den > 0.0:
+                return float("nan")
+            lam = float(w @ (Kr @ w)) / den
+            u = w / math.sqrt(den)
+        self.phase["solve"] += time.perf_counter() - t0
+        # a singular stiffness shows as a quotient at round-off level of the stiffness scale
+        scale = float(np.max(np.abs(H))) / float(np.max(mass(np.ones(self.nf))))
+        if not (math.isfinite(lam) and lam > 1e-12 * scale):
+            return float("nan")
+        return math.sqrt(lam)
+
     # -- one step ----------------------------------------------------------------------------
     def _try_step(self, x_n, v_n, t_n, t1):
         """Attempt one step from t_n to t1. Returns (x, stats dict) or raises _StepFailed."""
@@ -748,7 +823,7 @@ class Solver:
                          step_norm=info["step_norm"], residual=info["residual"],
                          energy=info["energy"], elastic_energy=pe, kinetic_energy=ke,
                          inverted=self.inverted_count(self.x), substeps=info["substeps"],
-                         line_search_cuts=info["cuts"], phases=dict(self.phase),
+                         line_search_cuts=info["cuts"], phases=dict(self.phase), max_speed=float(_max_speed(v)),
                          step_doubling=(float(np.max(np.linalg.norm(x_half - self.x, axis=1))) / self.L
                                         if x_half is not None else float("nan")))
 
@@ -792,6 +867,97 @@ def run_figures(stats: list, steps: int, solve_s: float, estimate: bool = False)
                inverted_tets=stats[-1].inverted if stats else 0,
                phase_s={k: float(sum(s.phases.get(k, 0.0) for s in stats)) for k in ("elements", "assembly", "solve", "terms")})
     return out
+
+
+class SettleWatch:
+    """Whether a run is at rest, step by step (feed it every `StepStats` with ``add``).
+
+    The criterion (dynamic runs): every step in the last ``pi / omega`` seconds, all of them
+    after ``quiet_from`` (s: the last key and the end of the contact ramp, after which nothing
+    drives the body), had a max node speed of at most ``omega * tol_m`` (m/s), ``omega``
+    (rad/s) the body's lowest natural angular frequency (`Solver.lowest_frequency`) and
+    ``tol_m`` (m) the motion that still counts as rest. Why: a mode of angular frequency
+    ``w >= omega`` swinging with amplitude ``a`` peaks at speed ``a w`` once in every half
+    period ``pi / w <= pi / omega``, so a window of ``pi / omega`` sees every mode's peak, and
+    a peak speed of at most ``omega tol_m`` means an amplitude ``a <= omega tol_m / w <=
+    tol_m``: the slowest mode, the one that travels farthest for its speed, sets the limit.
+    A single speed would not do: a swing is at rest for an instant at each end. ``omega`` is
+    the muscle's own time scale, so the criterion holds at any size and stiffness (``tol_m``
+    is relative to the muscle's size where the command sets it). Quasistatic runs have no
+    speed: at rest when a step after ``quiet_from`` converged.
+    """
+
+    CRITERION = ("every step in the last half period pi/omega1 of the lowest natural mode, all after the last key "
+                 "and the contact ramp, had a max node speed <= omega1 x tolerance_m")
+
+    def __init__(self, *, quiet_from: float, omega: float, tol_m: float, quasistatic: bool, dt: float):
+        from collections import deque
+
+        self.quiet_from = float(quiet_from)
+        self.omega = float(omega)
+        self.tol_m = float(tol_m)
+        self.quasistatic = bool(quasistatic)
+        self.eps = 1e-9 * max(float(dt), 1.0)     # s: step times that are the same
+        self.can_settle = quasistatic or (math.isfinite(self.omega) and self.omega > 0.0)
+        self.window = math.pi / self.omega if self.can_settle and not quasistatic else float("nan")
+        self.limit = self.omega * self.tol_m if self.can_settle and not quasistatic else float("nan")
+        # the window in whole steps: at least ceil(window / dt) steps, all after quiet_from
+        self.n_win = max(1, int(math.ceil(self.window / dt - 1e-9))) if math.isfinite(self.window) else 0
+        self._tail = deque(maxlen=max(self.n_win, 1))   # max speeds of the last steps after quiet_from
+        self.calm = 0              # consecutive steps after quiet_from at or below the limit
+        self.last = None
+        self.settled = False
+
+    def add(self, st) -> bool:
+        """Take one step's statistics; returns whether the run is now at rest."""
+        self.last = st
+        after = st.time > self.quiet_from + self.eps
+        if after:
+            self._tail.append(st.max_speed)
+        if self.quasistatic:
+            self.settled = st.time >= self.quiet_from - self.eps and bool(st.converged)
+        elif self.can_settle:
+            self.calm = self.calm + 1 if (after and st.max_speed <= self.limit) else 0
+            self.settled = self.calm >= self.n_win
+        return self.settled
+
+    def verdict(self) -> dict:
+        """``settled`` (bool), ``criterion`` (text), ``max_node_speed_m_per_s`` and
+        ``kinetic_energy_j`` at the last step and ``tolerance_m``; where they are defined (a
+        dynamic run whose body has a lowest frequency) ``lowest_frequency_rad_per_s``,
+        ``window_s`` and ``speed_limit_m_per_s``; ``max_speed_in_window_m_per_s`` once a step
+        ended after ``quiet_from`` (the max over the window's steps so far); ``reason`` when not
+        settled. Keys that do not apply are left out (a report has no nulls)."""
+        st = self.last
+        t_end = st.time if st is not None else 0.0
+        out = {"settled": bool(self.settled),
+               "criterion": ("quasistatic: a converged step after the last key and the contact ramp" if self.quasistatic
+                             else self.CRITERION),
+               "max_node_speed_m_per_s": st.max_speed if st is not None else 0.0,
+               "kinetic_energy_j": st.kinetic_energy if st is not None else 0.0, "tolerance_m": self.tol_m}
+        if math.isfinite(self.window):
+            out.update(lowest_frequency_rad_per_s=self.omega, window_s=self.window, speed_limit_m_per_s=self.limit)
+        if self._tail:
+            out["max_speed_in_window_m_per_s"] = max(self._tail)
+        if self.settled:
+            return out
+        if t_end < self.quiet_from - self.eps:
+            out["reason"] = (f"the run ended at t={t_end:.3g} s, before the manipulators and the contact ramp stopped "
+                             f"(t={self.quiet_from:.3g} s)")
+        elif self.quasistatic:
+            out["reason"] = "the last quasistatic step did not converge"
+        elif not self.can_settle:
+            out["reason"] = "the muscle has no lowest natural frequency (nothing holds it: it has free rigid motions)"
+        elif len(self._tail) < self.n_win:
+            short = (f"only {t_end - self.quiet_from:.3g} s after the last key and the contact ramp, less than the "
+                     f"{self.window:.3g} s window")
+            vmax = max(self._tail) if self._tail else 0.0
+            out["reason"] = short if vmax <= self.limit else \
+                f"max speed {vmax:.3g} m/s since the last key and the contact ramp, above {self.limit:.3g} m/s ({short})"
+        else:
+            out["reason"] = (f"max speed {max(self._tail):.3g} m/s in the last {self.window:.3g} s, above "
+                             f"{self.limit:.3g} m/s")
+        return out
 
 
 def warn_outcome(log, unconverged: list[int], steps: int, inverted: int) -> None:
