@@ -14,6 +14,7 @@ IMAGE_KEYS = ("preview", "plot")
 FIGURES = (  # (report key, label, format)
     ("tets", "tets", "{:d}"), ("nodes", "nodes", "{:d}"), ("volume_error", "volume vs surface", "{:+.2%}"),
     ("steps", "steps", "{:d}"), ("steps_per_s", "steps/s", "{:.1f}"), ("converged", "all steps converged", "{}"),
+    ("settled", "at rest at the end", "{}"),
     ("volume_change", "volume change", "{:+.2%}"), ("max_abs_volume_change", "max |volume change|", "{:.2%}"),
     ("inverted_tets", "inverted tets", "{:d}"), ("hard_node_error_m", "hard nodes off target (m)", "{:.2g}"),
     ("max_penetration_m", "max penetration (mm)", "mm"), ("max_penetration_before_m", "penetration before (mm)", "mm"),

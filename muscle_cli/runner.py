@@ -45,7 +45,7 @@ from muscle_cli.io.spec import Spec, Step, json_referenced_files, norm
 # Libraries whose version can change a step's numbers (TetGen's meshes, the solvers' round-off).
 CODE_DEPS = ("numpy", "scipy", "numba", "meshio", "trimesh", "tetgen", "pyvista", "pypardiso", "click", "pyyaml")
 # Figures pulled from a step's --report for the summary (and kept in the manifest).
-FIGURE_KEYS = ("tets", "nodes", "steps", "steps_per_s", "converged", "max_penetration_m", "volume_change",
+FIGURE_KEYS = ("tets", "nodes", "steps", "steps_per_s", "converged", "settled", "max_penetration_m", "volume_change",
                "inverted_tets", "moved_vertices", "max_displacement_m", "moved", "stopped", "max_stop_distance_m")
 MANIFEST_VERSION = 1
 

@@ -178,8 +178,9 @@ def extra_cases() -> list[Case]:
     E, nu = 5e4, 0.45
     out = []
     for k in CONTACT_STIFFNESS:
+        # the plain penalty (no --contact-ramp): the whole push at once, the stiffness's edge
         out.append(Case(f"contact-k{_e(k)}", "extra", "place", "stvk", E, nu, 0.01, 5, "hold", "bar",
-                        ("--bone", "@bone", "--contact-stiffness", repr(k)),
+                        ("--bone", "@bone", "--contact-stiffness", repr(k), "--contact-ramp", "0"),
                         note=f"bar 3 mm inside a box bone, pushed out by contact stiffness {k:g} N/m"))
     for k in (1e2, 1e9):
         out.append(Case(f"contact-k{_e(k)}-simulate", "extra", "simulate", "muscle", E, nu, 0.01, 5, "hold", "bar",

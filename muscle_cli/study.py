@@ -77,7 +77,9 @@ OWNED = {"output", "report_path", "preview_path", "plot_path", "usd_path", "rend
          "quiet", "help"}
 NOT_SWEPT = {"fps": "every setting must write its frames at the same times",
              "duration": "every setting must cover the same time", "steps": "every setting must cover the same time",
-             "settle": "every setting must cover the same time", "units": "it names the files' unit",
+             "settle": "every setting must cover the same time", "settle_max": "every setting must cover the same time",
+             "settle_tol": "every setting must cover the same time", "units": "it names the files' unit",
+             "fail_on_unsettled": "a failed setting is recorded anyway",
              "cage_names": "it names the muscles", "muscle_name": "it names the muscle",
              "fail_on_nonconvergence": "a failed setting is recorded anyway",
              "error_estimate": "it does not change the result"}

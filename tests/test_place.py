@@ -108,3 +108,135 @@ def test_place_against_humerus_and_brachialis(cli, cages, tmp_path):
     assert r.code == 0, r.err
     rep2 = json.loads((tmp_path / "r2.json").read_text())
     assert rep2["scene"]["sdf"][0]["cache_hit"] is True and "bvh" not in rep2["components"]
+
+
+# -- issue #14: contacts that start inside, and whether the muscle is at rest ------------------
+MOVE = np.array([0.0, -0.003, -0.004])   # m: a 5 mm manipulator move
+
+
+@pytest.fixture(scope="module")
+def move5(tmp_path_factory):
+    """place_biceps.json with the insertion keyed 5 mm (no rotation) over 0.5 s: the biceps,
+    which starts 3.5 mm inside the brachialis (4.5 mm inside its offset hull), barely moves."""
+    cs = json.loads((SAMPLE / "place_biceps.json").read_text())
+    cs["constraints"][1]["keys"][1] = {"time": 0.5, "translate": MOVE.tolist(), "rotate": [0.0, 0.0, 0.0]}
+    p = tmp_path_factory.mktemp("move5") / "place_biceps_5mm.json"
+    p.write_text(json.dumps(cs))
+    return p
+
+
+def _place_5mm(cli, cages, move5, tmp_path, *extra):
+    rep_p = tmp_path / "r.json"
+    r = cli("place", cages / "biceps.vtu", "--constraints", move5, "--bone", SAMPLE / "humerus.obj", "--muscle",
+            cages / "brachialis.vtu", "-o", tmp_path / "p.vtu", "--render-out", tmp_path / "p.obj", "--report", rep_p,
+            "--sdf-cache", tmp_path / "sdf", "--overwrite", *extra)
+    assert r.code == 0, r.err
+    d = np.linalg.norm(read_obj(tmp_path / "p.obj").vertices - read_obj(cages / "biceps.render.obj").vertices, axis=1)
+    return r, json.loads(rep_p.read_text()), d
+
+
+def test_a_muscle_starting_inside_is_eased_out_not_flung(cli, cages, move5, tmp_path):
+    """Issue #14 on the sample arm. The plain penalty (--contact-ramp 0, the behaviour before
+    the ramp) pushes the 124 render vertices that start up to 4.5 mm inside the brachialis' hull
+    out in the first step: 5.7 mJ of kinetic energy, and a 5 mm manipulator move moves the
+    render mesh 9.1 mm on average (18.5 mm max) by the end of the default run. With the default
+    0.1 s ramp: 4.6 uJ in the first step, 5.0 mm on average, out of the brachialis."""
+    move = float(np.linalg.norm(MOVE))
+    _, plain, d_plain = _place_5mm(cli, cages, move5, tmp_path, "--contact-ramp", "0")
+    r, rep, d = _place_5mm(cli, cages, move5, tmp_path)
+    si = rep["contact_ramp"]["start_inside"]["brachialis"]
+    assert si["vertices"] == 124 and si["max_depth_m"] == pytest.approx(3.5e-3, abs=1e-5)  # the sample's 3.5 mm
+    assert rep["contact_ramp"]["ramp_s"] == 0.1 and rep["contact_ramp"]["ends_s"] == 0.1
+    assert plain["contact_ramp"]["start_inside"]["brachialis"]["vertices"] == 0   # no ramp: none eased out
+    # the fling, reproduced: the first step's energy is 1,000 times the ramped one (measured
+    # 5.7e-3 against 4.6e-6 J), and the mean displacement is beyond 1.5 times the move
+    assert plain["energy"][0] > 100 * rep["energy"][0]
+    assert d_plain.mean() > 1.5 * move
+    # the fix: about the move on average (measured 4.99 mm), out of the brachialis within the
+    # offset + 0.5 mm the issue allows (measured 0)
+    assert d.mean() < 1.5 * move and d.mean() > move / 1.5
+    assert max(rep["max_penetration_m"].values()) <= 1e-3 + 0.5e-3
+    # 0.25 s after the last key the muscle still swings (its slowest mode has a 3.6 s period):
+    # the report and the console say so
+    assert rep["settled"] is False and rep["settle"]["mode"] == "time" and rep["settle"]["requested_s"] == 0.25
+    assert rep["max_node_speed_m_per_s"] == rep["max_node_speed_per_step_m_per_s"][-1] > 0
+    assert rep["kinetic_energy_j"] > 0 and rep["settle"]["reason"].startswith("max speed ")
+    assert f"not settled: max speed {rep['max_node_speed_m_per_s']:.3g} m/s" in r.out
+    assert rep["options"]["contact_ramp_s"] == 0.1 and rep["options"]["settle"] == 0.25
+
+
+def test_settle_auto_steps_on_until_at_rest(cli, cages, move5, tmp_path):
+    """--settle auto with mass damping (settles in seconds): at rest 3.24 s after the last key,
+    the mean displacement about the move (5.16 mm), out of the colliders."""
+    move = float(np.linalg.norm(MOVE))
+    r, rep, d = _place_5mm(cli, cages, move5, tmp_path, "--settle", "auto", "--damping-mass", "5")
+    st = rep["settle"]
+    assert rep["settled"] is True and st["hit_bound"] is False and st["mode"] == "auto" and "reason" not in st
+    assert st["max_s"] == 20.0 and 0 < st["time_after_quiet_s"] < 20.0
+    assert rep["simulated_time_s"] == pytest.approx(0.5 + st["time_after_quiet_s"], abs=1e-9)
+    # the criterion's own figures: the last window's speeds all at or below the limit
+    n = int(np.ceil(st["window_s"] / 0.01 - 1e-9))
+    assert max(rep["max_node_speed_per_step_m_per_s"][-n:]) == st["max_speed_in_window_m_per_s"] <= st["speed_limit_m_per_s"]
+    assert st["speed_limit_m_per_s"] == pytest.approx(st["lowest_frequency_rad_per_s"] * st["tolerance_m"], rel=1e-15)
+    assert st["tolerance_m"] == pytest.approx(1e-3 * rep_diagonal(cages / "biceps.vtu"), rel=1e-12)
+    assert d.mean() < 1.5 * move and d.mean() > move / 1.5
+    assert max(rep["max_penetration_m"].values()) <= 1e-3 + 0.5e-3
+    assert f"settled {st['time_after_quiet_s']:.2f} s after the last key" in r.out
+
+
+def rep_diagonal(cage_path):
+    c = read_cage(cage_path)
+    return float(np.linalg.norm(np.ptp(c.rest if c.rest is not None else c.points, axis=0)))
+
+
+@pytest.mark.slow
+def test_settle_auto_with_the_default_damping(cli, cages, move5, tmp_path):
+    """The same with the paper's damping only (Rayleigh stiffness damping, 0.01 s: it barely
+    damps the slowest modes): at rest 10.3 s after the last key (about 1,100 steps), the mean
+    render displacement 5.15 mm for the 5 mm move, out of the colliders."""
+    move = float(np.linalg.norm(MOVE))
+    r, rep, d = _place_5mm(cli, cages, move5, tmp_path, "--settle", "auto")
+    assert rep["settled"] is True and rep["settle"]["hit_bound"] is False
+    assert d.mean() < 1.5 * move and d.mean() > move / 1.5
+    assert max(rep["max_penetration_m"].values()) <= 1e-3 + 0.5e-3
+
+
+def test_settle_auto_is_the_same_run_stopped_and_reports_its_bound(cli, cages, tmp_path):
+    """An auto run is the fixed-step run stopped where it was at rest: the same bits. A bound it
+    hits is reported (exit 0), and is fatal with --fail-on-unsettled (exit 1, nothing written)."""
+    base = ["place", cages / "biceps.vtu", "--constraints", SAMPLE / "place_biceps.json", "--damping-mass", "5",
+            "--dt", "0.02"]
+    r = cli(*base, "-o", tmp_path / "auto.vtu", "--report", tmp_path / "auto.json", "--settle", "auto")
+    assert r.code == 0, r.err
+    auto = json.loads((tmp_path / "auto.json").read_text())
+    assert auto["settled"] and auto["steps"] == len(auto["newton_iterations"])
+    r = cli(*base, "-o", tmp_path / "fixed.vtu", "--report", tmp_path / "fixed.json", "--steps", str(auto["steps"]))
+    assert r.code == 0, r.err
+    assert (tmp_path / "auto.vtu").read_bytes() == (tmp_path / "fixed.vtu").read_bytes()
+    fixed = json.loads((tmp_path / "fixed.json").read_text())
+    assert fixed["settled"] is True and fixed["settle"]["mode"] == "steps"     # the same verdict
+    # a bound too short to settle in: reported, exit 0; fatal on request
+    r = cli(*base, "-o", tmp_path / "short.vtu", "--report", tmp_path / "short.json", "--settle", "auto",
+            "--settle-max", "0.1")
+    assert r.code == 0, r.err
+    short = json.loads((tmp_path / "short.json").read_text())
+    assert short["settled"] is False and short["settle"]["hit_bound"] is True
+    assert short["simulated_time_s"] == pytest.approx(0.6, abs=1e-9) and "(--settle-max 0.1 s)" in r.out
+    assert "the muscle is not at rest at the end" in r.err
+    r = cli(*base, "-o", tmp_path / "fail.vtu", "--settle", "auto", "--settle-max", "0.1", "--fail-on-unsettled")
+    assert r.code == 1 and "not at rest at t=0.6 s" in r.err and "nothing written" in r.err
+    assert not (tmp_path / "fail.vtu").exists()
+
+
+@pytest.mark.parametrize("args, message", [
+    (("--settle", "soon"), "--settle soon: expected a time in s (a number >= 0) or auto"),
+    (("--settle", "-1"), "--settle -1: expected a time in s (a number >= 0) or auto"),
+    (("--settle", "auto", "--steps", "3"), "--settle auto and --steps: give one of them"),
+    (("--settle-max", "0"), "--settle-max 0.0: expected a positive number"),
+    (("--settle-tol", "nan"), "--settle-tol nan: expected a positive number"),
+    (("--contact-ramp", "-0.1"), "--contact-ramp -0.1: expected a time in s (a number >= 0)"),
+])
+def test_bad_settle_and_ramp_options(cli, cages, tmp_path, args, message):
+    r = cli("place", cages / "biceps.vtu", "--constraints", SAMPLE / "place_biceps.json", "-o", tmp_path / "p.vtu", *args)
+    assert r.code == 2 and message in r.err and len(r.err.strip().splitlines()) == 1, r.err
+    assert not (tmp_path / "p.vtu").exists()

@@ -79,9 +79,17 @@ def tet_volume(x, tets) -> float:
 @click.option("--poisson", type=float, default=0.45, show_default=True)
 @click.option("--density", type=float, default=1060.0, show_default=True, help="kg/m^3.")
 @click.option("--dt", type=float, default=0.01, show_default=True, help="Time step, s.")
-@click.option("--duration", type=float, default=None, help="Simulated time, s (default: last key + --settle).")
+@click.option("--duration", type=float, default=None,
+              help="Simulated time, s (default: the last key, or the end of --contact-ramp if later, + --settle).")
 @click.option("--steps", type=int, default=None, help="Number of steps (instead of --duration).")
-@click.option("--settle", type=float, default=0.25, show_default=True, help="Time after the last key, s.")
+@click.option("--settle", default="0.25", show_default=True, metavar="S|auto",
+              help="Time after the last key (or the end of --contact-ramp if later), s; auto: step on until the muscle "
+                   "is at rest (--settle-tol), for at most --settle-max s.")
+@click.option("--settle-max", type=float, default=20.0, show_default=True,
+              help="With --settle auto: the most time to step after the last key, s.")
+@click.option("--settle-tol", type=float, default=1e-3, show_default=True,
+              help="Motion that still counts as rest, relative to the bounding-box diagonal (the report's settled).")
+@click.option("--fail-on-unsettled", is_flag=True, help="Exit 1 (nothing written) if the muscle is not at rest at the end.")
 @click.option("--newton", type=int, default=10, show_default=True, help="Max Newton iterations per step (1: VEGA-linearised).")
 @click.option("--tol", type=float, default=1e-4, show_default=True,
               help="Newton stops when max|dx| < tol * (bounding-box diagonal) * dt / 1 s.")
@@ -93,6 +101,9 @@ def tet_volume(x, tets) -> float:
 @click.option("--contact-stiffness", type=float, default=2000.0, show_default=True, help="Penalty stiffness, N/m per render vertex.")
 @click.option("--contact-damping", type=float, default=0.0, show_default=True,
               help="Contact damping, s (times the stiffness; 0.002 cost 1 unconverged step of 75 on the sample arm).")
+@click.option("--contact-ramp", type=float, default=0.1, show_default=True,
+              help="Render vertices that start inside a collider's offset hull are eased out to it over this time, s "
+                   "(0: the full push at once).")
 @click.option("--voxel", type=float, default=None, help="SDF voxel size, m (default: from the bone size).")
 @click.option("--sdf-cache", type=click.Path(file_okay=False), default=None,
               help="Folder of cached bone SDFs (default: $XDG_CACHE_HOME/muscle_cli/sdf).")
@@ -110,9 +121,10 @@ def tet_volume(x, tets) -> float:
 @preview_opt
 @common
 def command(cage_path, constraints_path, output, render_out, bones, muscles, material, youngs, poisson, density, dt,
-            duration, steps, settle, newton, tol, damping_stiffness, damping_mass, mass, quasistatic, collision_offset,
-            contact_stiffness, contact_damping, voxel, sdf_cache, muscle_name, allow_inverted, fail_on_nonconvergence, error_estimate, units,
-            overwrite, report_path, preview_path):
+            duration, steps, settle, settle_max, settle_tol, fail_on_unsettled, newton, tol, damping_stiffness, damping_mass,
+            mass, quasistatic, collision_offset, contact_stiffness, contact_damping, contact_ramp, voxel, sdf_cache,
+            muscle_name, allow_inverted, fail_on_nonconvergence, error_estimate, units, overwrite, report_path,
+            preview_path):
     """Place a muscle cage: manipulators drive its hard nodes, it deforms elastically and is
     pushed out of bones and other muscles.
 
@@ -145,6 +157,25 @@ def command(cage_path, constraints_path, output, render_out, bones, muscles, mat
         raise InputError(f"--tol {tol}: expected a positive number")
     if steps is not None and duration is not None:
         raise InputError("--steps and --duration: give one of them")
+    steps_given = steps
+    settle_auto = str(settle).strip().lower() == "auto"
+    if settle_auto:
+        if steps is not None or duration is not None:
+            raise InputError(f"--settle auto and {'--steps' if steps is not None else '--duration'}: give one of them "
+                             "(auto decides when to stop)")
+    else:
+        raw = str(settle)
+        try:
+            settle = float(raw)
+        except ValueError:
+            settle = float("nan")
+        if not (settle >= 0 and math.isfinite(settle)):
+            raise InputError(f"--settle {raw}: expected a time in s (a number >= 0) or auto")
+    for name, v in (("--settle-max", settle_max), ("--settle-tol", settle_tol)):
+        if not (v > 0 and math.isfinite(v)):
+            raise InputError(f"{name} {v}: expected a positive number")
+    if not (contact_ramp >= 0 and math.isfinite(contact_ramp)):
+        raise InputError(f"--contact-ramp {contact_ramp}: expected a time in s (a number >= 0)")
 
     inputs = [cage_path, constraints_path, *bones, *muscles]
     outs = Outputs(overwrite=overwrite, inputs=inputs + [str(render_sidecar(cage_path))])
@@ -201,8 +232,8 @@ def command(cage_path, constraints_path, output, render_out, bones, muscles, mat
         rep.component("bvh")
 
     from muscle_cli.fem.contact import ContactTerm
-    from muscle_cli.fem.integrate import (ElementGroup, Solver, SolverError, SolverOptions, check_outcome,
-                                          run_figures, warn_outcome)
+    from muscle_cli.fem.integrate import (ElementGroup, SettleWatch, Solver, SolverError, SolverOptions,
+                                          check_outcome, run_figures, warn_outcome)
     from muscle_cli.fem.materials import element_params, material_id
 
     from muscle_cli.simulation import render_embedding
@@ -219,7 +250,7 @@ def command(cage_path, constraints_path, output, render_out, bones, muscles, mat
     contact = None
     if colliders:
         contact = ContactTerm(cage.tets, etet, ew, colliders, collision_offset, contact_stiffness,
-                              damping=contact_damping, h=dt, names=cnames)
+                              damping=contact_damping, h=dt, names=cnames, ramp=contact_ramp, x0=cage.points)
         terms.append(contact)
         rep.component("contact")
     params = element_params(cage.n_tets, material, youngs, poisson)
@@ -229,29 +260,57 @@ def command(cage_path, constraints_path, output, render_out, bones, muscles, mat
     solver = Solver(X, cage.tets, [ElementGroup(0, cage.n_tets, material_id(material), params)], density, opts,
                     hard_nodes=bc.hard_nodes, hard_targets=bc.hard_targets, terms=terms, x0=cage.points)
     last_key = max((k.time for g in bc.hard_groups + bc.soft_groups for k in g.keys), default=0.0)
-    if steps is None:
-        total = (last_key + settle) if duration is None else duration
+    # after quiet_from nothing drives the muscle any more: the manipulators hold their last key
+    # and the contacts that started inside their hull have been eased out to it
+    ramping = contact is not None and any(si["vertices"] for si in contact.start_inside)
+    quiet_from = max(last_key, contact_ramp if ramping else 0.0)
+    if settle_auto:
+        max_steps = max(1, int(math.ceil((quiet_from + settle_max) / dt - 1e-9)))
+    elif steps is None:
+        total = (quiet_from + settle) if duration is None else duration
         steps = max(1, int(math.ceil(total / dt - 1e-9)))
     pen_before = contact.penetration(cage.points) if contact else []
+    # the muscle's own time scale for the settle criterion (SettleWatch), before the run
+    t_freq = time.perf_counter()
+    omega = float("nan") if quasistatic else solver.lowest_frequency()
+    t_freq = time.perf_counter() - t_freq
+    watch = SettleWatch(quiet_from=quiet_from, omega=omega, tol_m=settle_tol * solver.L, quasistatic=quasistatic, dt=dt)
+    if settle_auto and not watch.can_settle:   # it could never be at rest: no point stepping on
+        max_steps = max(1, int(math.ceil(quiet_from / dt - 1e-9)))
 
     stats = []
     t_run = time.perf_counter()
     try:
-        for i in range(steps):
+        for i in range(max_steps if settle_auto else steps):
             st = solver.step(estimate=error_estimate)
             stats.append(st)
+            at_rest = watch.add(st)
             if log.isEnabledFor(10):
-                log.debug("step %d t=%.3f s: %d its, converged %s, active contacts %d", i + 1, st.time,
-                          st.iterations, st.converged, contact.active_count if contact else 0)
+                log.debug("step %d t=%.3f s: %d its, converged %s, active contacts %d, max node speed %.3g m/s", i + 1,
+                          st.time, st.iterations, st.converged, contact.active_count if contact else 0, st.max_speed)
+            if settle_auto and at_rest:
+                break
     except SolverError as e:  # the step's number, then the solver's time and measure
-        raise ComputeError(f"{cage_path}: step {len(stats) + 1} of {steps}: {e}") from None
+        total_s = f"at most {max_steps}" if settle_auto else f"{steps}"
+        raise ComputeError(f"{cage_path}: step {len(stats) + 1} of {total_s}: {e}") from None
     run_s = time.perf_counter() - t_run
+    if settle_auto:
+        steps = len(stats)
+    rest = watch.verdict()
+    after_s = max(0.0, solver.t - quiet_from)
+    rest_s = ("settled" if rest["settled"] else f"not settled: max speed {rest['max_node_speed_m_per_s']:.3g} m/s")
+    if settle_auto:
+        rest_s += (f" {after_s:.2f} s after the last key" + (" and the contact ramp" if quiet_from > last_key else "")
+                   if rest["settled"] else f" after {after_s:.2f} s (--settle-max {settle_max:g} s)")
     x = solver.x
     hard_err = float(np.max(np.abs(x[bc.hard_nodes] - bc.hard_targets(solver.t)))) if len(bc.hard_nodes) else 0.0
     pen_after = contact.penetration(x) if contact else []
     v0, v1 = tet_volume(X, cage.tets), tet_volume(x, cage.tets)
     unconverged = check_outcome(stats, steps, fail_on_nonconvergence=fail_on_nonconvergence,
                                 allow_inverted=allow_inverted, where=str(cage_path))
+    if fail_on_unsettled and not rest["settled"]:
+        raise ComputeError(f"{cage_path}: not at rest at t={solver.t:.3g} s ({rest['reason']}); nothing written "
+                           "(try --settle auto, a longer --settle or --settle-max, or --damping-mass)")
     placed = Cage(x, cage.tets, rest=X, fibre=cage.fibre, region=cage.region, embed_tet=cage.embed_tet,
                   embed_weights=cage.embed_weights, render=cage.render, point_data=cage.point_data,
                   cell_data=cage.cell_data)
@@ -279,9 +338,29 @@ def command(cage_path, constraints_path, output, render_out, bones, muscles, mat
                           "dt_s": dt, "newton": newton, "damping_stiffness_s": damping_stiffness,
                           "damping_mass_per_s": damping_mass, "mass": mass, "quasistatic": quasistatic,
                           "collision_offset_m": collision_offset, "contact_stiffness_n_per_m": contact_stiffness,
-                          "contact_damping_s": contact_damping, "linear_solver": solver.solver.method}
+                          "contact_damping_s": contact_damping, "contact_ramp_s": contact_ramp,
+                          "settle": "auto" if settle_auto else settle, "settle_max_s": settle_max,
+                          "settle_tol": settle_tol, "linear_solver": solver.solver.method}
         rep.data.update(run_figures(stats, steps, run_s, error_estimate))
         rep["simulated_time_s"] = solver.t
+        # at rest at the end? (SettleWatch states the criterion)
+        rep["settled"] = rest["settled"]
+        rep["max_node_speed_m_per_s"] = rest["max_node_speed_m_per_s"]
+        rep["kinetic_energy_j"] = rest["kinetic_energy_j"]
+        rep["max_node_speed_per_step_m_per_s"] = [st.max_speed for st in stats]
+        mode = "auto" if settle_auto else ("duration" if duration is not None else "steps" if steps_given is not None
+                                           else "time")
+        settle_rep = {"mode": mode, "last_key_s": last_key, "quiet_from_s": quiet_from, "time_after_quiet_s": after_s,
+                      "tolerance_relative": settle_tol, "frequency_time_s": t_freq}
+        if mode == "time":
+            settle_rep["requested_s"] = settle
+        if settle_auto:
+            settle_rep.update(max_s=settle_max, hit_bound=not rest["settled"])
+        rep["settle"] = {**settle_rep, **rest}
+        if contact is not None:
+            rep["contact_ramp"] = {"ramp_s": contact_ramp, "start_inside": dict(zip(cnames, contact.start_inside))}
+            if ramping:
+                rep["contact_ramp"]["ends_s"] = contact_ramp
         rep["max_penetration_m"] = dict(zip(cnames, pen_after))
         rep["max_penetration_before_m"] = dict(zip(cnames, pen_before))
         rep["volume_change"] = (v1 - v0) / v0
@@ -296,5 +375,9 @@ def command(cage_path, constraints_path, output, render_out, bones, muscles, mat
     click.echo(f"{output}: {steps} steps in {run_s:.2f} s ({steps / max(run_s, 1e-9):.0f} steps/s); "
                f"volume change {100 * (v1 - v0) / v0:+.2f} %; inverted tets {rep['inverted_tets']}; "
                f"penetration {pen_s or 'no colliders'}; "
-               f"{'all steps converged' if not unconverged else f'{len(unconverged)} steps did not converge'}")
+               f"{'all steps converged' if not unconverged else f'{len(unconverged)} steps did not converge'}"
+               f"; {rest_s}")
     warn_outcome(log, unconverged, steps, rep["inverted_tets"])
+    if not rest["settled"]:
+        log.warning("the muscle is not at rest at the end: %s (see the report's settle; --settle auto steps on until "
+                    "it is, --damping-mass settles it sooner)", rest["reason"])
