@@ -75,10 +75,28 @@ def scene(target: int, tmp: Path, newton: int):
     return bic, bc, contact, s
 
 
+def frequency_times(tmp: Path, repeats: int = 3) -> list[str]:
+    """The settle criterion's time scale, `Solver.lowest_frequency` (once per place run, before
+    the steps): median wall time of ``repeats`` calls (each on a fresh solver, so PARDISO's
+    analysis is in it, as in a run) at both cage sizes."""
+    out = []
+    for target in (400, 5000):
+        ts = []
+        for _ in range(repeats):
+            bic, bc, contact, s = scene(target, tmp, 3)
+            t0 = time.perf_counter()
+            w = s.lowest_frequency()
+            ts.append(time.perf_counter() - t0)
+        out.append(f"{bic.n_tets:,} tets: {1e3 * statistics.median(ts):,.0f} ms (omega1 {w:.2f} rad/s)")
+    return out
+
+
 def run(repeats: int = 5) -> str:
     rows = []
     with tempfile.TemporaryDirectory() as td:
         tmp = Path(td)
+        freq = frequency_times(tmp)
+        print(freq, flush=True)
         for target in (400, 5000):
             for newton in (1, 3):
                 # the small scene runs `repeats` times (a fresh solver each time): this 2-core VM's
@@ -124,6 +142,9 @@ def run(repeats: int = 5) -> str:
         *rows,
         "",
         "Target: >= 1,000 steps/s at ~400 tets.",
+        "",
+        "The settle criterion's time scale (`Solver.lowest_frequency`, 40 inverse iterations, once per `place` run "
+        "before the steps, not in the steps/s above), median of 3: " + "; ".join(freq) + ".",
         "",
     ])
 
