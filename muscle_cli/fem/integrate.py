@@ -562,8 +562,10 @@ class Solver:
         out, so after ``iterations`` solves it is the lowest one, or, when the lowest modes are
         nearly degenerate, one of them, which is as good for a time scale. NaN when that
         stiffness is singular (nothing holds the body: it has free rigid motions) or nothing is
-        free. Evaluates the element terms at the rest shape (the solver's state is untouched;
-        its cached element evaluation is dropped and redone by the next step)."""
+        free. Evaluates the element terms at the rest shape; the trajectory is untouched (the
+        cached element evaluation is dropped and redone by the next step, and the soft/sliding
+        terms' targets and frames it refreshes at the current state are set afresh at every
+        step's start)."""
         if self.nf == 0:
             return float("nan")
         t0 = time.perf_counter()
