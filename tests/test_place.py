@@ -138,9 +138,10 @@ def _place_5mm(cli, cages, move5, tmp_path, *extra):
 def test_a_muscle_starting_inside_is_eased_out_not_flung(cli, cages, move5, tmp_path):
     """Issue #14 on the sample arm. The plain penalty (--contact-ramp 0, the behaviour before
     the ramp) pushes the 124 render vertices that start up to 4.5 mm inside the brachialis' hull
-    out in the first step: 5.7 mJ of kinetic energy, and a 5 mm manipulator move moves the
-    render mesh 9.1 mm on average (18.5 mm max) by the end of the default run. With the default
-    0.1 s ramp: 4.6 uJ in the first step, 5.0 mm on average, out of the brachialis."""
+    out in the first step: 5.5 mJ of kinetic energy, and a 5 mm manipulator move moves the
+    render mesh 5.9 mm on average (13.3 mm max) by the end of the default run (9.1 and 18.5 mm on
+    the cages tetra made before the solid-based cage surface). With the default 0.1 s ramp:
+    4.7 uJ in the first step, 4.7 mm on average, out of the brachialis."""
     move = float(np.linalg.norm(MOVE))
     _, plain, d_plain = _place_5mm(cli, cages, move5, tmp_path, "--contact-ramp", "0")
     r, rep, d = _place_5mm(cli, cages, move5, tmp_path)
@@ -149,10 +150,12 @@ def test_a_muscle_starting_inside_is_eased_out_not_flung(cli, cages, move5, tmp_
     assert rep["contact_ramp"]["ramp_s"] == 0.1 and rep["contact_ramp"]["ends_s"] == 0.1
     assert plain["contact_ramp"]["start_inside"]["brachialis"]["vertices"] == 0   # no ramp: none eased out
     # the fling, reproduced: the first step's energy is 1,000 times the ramped one (measured
-    # 5.7e-3 against 4.6e-6 J), and the mean displacement is beyond 1.5 times the move
+    # 5.5e-3 against 4.7e-6 J)
     assert plain["energy"][0] > 100 * rep["energy"][0]
-    assert d_plain.mean() > 1.5 * move
-    # the fix: about the move on average (measured 4.99 mm), out of the brachialis within the
+    # on this (solid-based, 600-tet) cage the kick moves the render mesh 5.85 mm on average (13.3
+    # max) against 4.67 (10.7) with the ramp: 1.25x; 1.1x fails if the ramp made no difference
+    assert d_plain.mean() > 1.1 * d.mean()
+    # the fix: about the move on average (measured 4.67 mm), out of the brachialis within the
     # offset + 0.5 mm the issue allows (measured 0)
     assert d.mean() < 1.5 * move and d.mean() > move / 1.5
     assert max(rep["max_penetration_m"].values()) <= 1e-3 + 0.5e-3

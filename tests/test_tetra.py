@@ -323,3 +323,56 @@ def test_sample_muscles_mesh(cli, tmp_path, name):
     assert abs(d["tets"] / 2000 - 1) <= 0.15          # the default target
     assert abs(d["volume_error"]) < 0.03
     assert d["regions"]["tendon_tets"] > 0 and d["regions"]["belly_tets"] > d["regions"]["tendon_tets"]
+
+
+# --- tendon regions by geometry (--tendon auto) ----------------------------------------------------
+def test_cross_section_radii_of_circles():
+    from muscle_cli.geometry.fibres import cross_section_radii
+
+    # rings of radius 1 + 2u at u in each bin's middle: the rms distance from a ring's centroid is
+    # its radius exactly (up to round-off), so the 3-bin median of a monotone profile returns it
+    th = np.linspace(0, 2 * np.pi, 64, endpoint=False)
+    uc = (np.arange(10) + 0.5) / 10
+    P = np.concatenate([np.stack([(1 + 2 * u) * np.cos(th), (1 + 2 * u) * np.sin(th), np.full(64, u)], 1) for u in uc])
+    r = cross_section_radii(np.repeat(uc, 64), P, bins=10)
+    assert np.allclose(r, 1 + 2 * uc, rtol=1e-12)
+
+
+def test_tendon_by_geometry_splits_at_the_ratio():
+    from muscle_cli.geometry.fibres import tendon_by_geometry
+
+    # a profile along u: radius 1 for u in [0.3, 0.6) (the belly), 0.2 elsewhere (tendons), and a
+    # flared tip (0.5) at u > 0.95 that must stay tendon: it is outside the belly's run
+    th = np.linspace(0, 2 * np.pi, 32, endpoint=False)
+    uc = (np.arange(100) + 0.5) / 100
+    rad = np.where((uc >= 0.3) & (uc < 0.6), 1.0, np.where(uc > 0.95, 0.5, 0.2))
+    P = np.concatenate([np.stack([a * np.cos(th), a * np.sin(th), np.zeros(32)], 1) for a in rad])
+    u_nodes = np.linspace(0.0, 1.0, 401)
+    T = np.stack([np.arange(400), np.arange(400), np.arange(1, 401), np.arange(1, 401)], 1)
+    reg, info = tendon_by_geometry(T, u_nodes, np.repeat(uc, 32), P, 0.35, bins=50)
+    ut = u_nodes[T].mean(axis=1)
+    # the bins are 0.02 wide and the split is at a bin edge (0.3 and 0.6): exact
+    assert np.array_equal(reg == 0, (ut >= 0.3) & (ut < 0.6))
+    assert info["origin_tendon_u"] == [0.0, 0.3] and abs(info["insertion_tendon_u"][0] - 0.6) < 1e-12
+    assert info["belly_radius_m"] == 1.0
+
+
+def test_cli_tendon_auto_marks_the_thin_tendons(spindle_obj, cli, tmp_path):
+    from muscle_cli.io.cage import read_cage
+
+    out, rep = tmp_path / "a.vtu", tmp_path / "a.json"
+    r = cli("tetra", spindle_obj, "-o", out, "--target-tets", "2000", "--tendon", "auto", "--report", rep)
+    assert r.code == 0, r.err
+    c = read_cage(out)
+    z = c.points[c.tets].mean(axis=1)[:, 2]
+    # the spindle's radius r + (R - r) sin^2 reaches 0.35 R at z = 71.4 mm from the origin end (and
+    # as far from the other); a tet straddles at most one 1/50 bin of u, a few mm in the belly's
+    # taper, so test well inside each side: the tendons (z < 50 mm, > 200 mm) and the belly's middle
+    tendon = (z < 0.05) | (z > 0.20)
+    belly = (z > 0.09) & (z < 0.16)
+    assert (c.region[tendon] == 1).mean() > 0.98
+    assert (c.region[belly] == 0).mean() > 0.98
+    d = json.loads(rep.read_text())
+    assert d["regions"]["rule"] == "auto" and abs(d["regions"]["auto"]["belly_radius_m"] - 0.015) < 0.002
+    r = cli("tetra", spindle_obj, "-o", tmp_path / "b.vtu", "--tendon-ratio", "0.3")
+    assert r.code == 2 and "--tendon auto" in r.err

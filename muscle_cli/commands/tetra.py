@@ -18,6 +18,9 @@ from muscle_cli.commands.options import common, log, overwrite_opt, preview_opt,
 from muscle_cli.errors import ComputeError, InputError
 
 DEFAULT_TARGET = 2000
+# --tendon auto: a cross-section under 0.35 of the belly's radius is tendon. On the BodyParts3D
+# biceps the belly is 14-21 mm, the tendons 2.4-6 mm and the belly's tapers 8-12 mm (measured).
+DEFAULT_TENDON_RATIO = 0.35
 # m: 0.1 mm, well under the distances by which render vertices stick out of a default cage (0.3 to
 # 2.6 mm on the sample biceps), so it adds little volume, and far above round-off
 DEFAULT_ENCLOSE_MARGIN = 1e-4
@@ -92,6 +95,12 @@ def _read_input(path: Path, units: str, repair: bool, strict: bool):
 @click.option("--insertion", default=None, help="Selector JSON for the insertion nodes (default for both: the extreme ends along the principal axis).")
 @click.option("--tendon-fraction", type=click.FloatRange(min=0, max=0.5, max_open=True), default=0.1, show_default=True,
               help="Tets with harmonic coordinate u < F or u > 1-F are tendon (region 1).")
+@click.option("--tendon", "tendon_mode", type=click.Choice(["fraction", "auto"]), default="fraction", show_default=True,
+              help="How tendon tets are chosen: by --tendon-fraction of the harmonic coordinate, or 'auto' by the "
+                   "muscle's shape (cross-sections thinner than --tendon-ratio times the belly's).")
+@click.option("--tendon-ratio", type=click.FloatRange(min=0, max=1, min_open=True, max_open=True), default=None,
+              help=f"With --tendon auto: a cross-section whose radius is under this times the belly's is tendon. "
+                   f"Default {DEFAULT_TENDON_RATIO:g}.")
 @click.option("--mesher", type=click.Choice(["tetgen", "ftetwild"]), default="tetgen", show_default=True,
               help="TetGen (default) or fTetWild (needs the pytetwild package).")
 @click.option("--repair", is_flag=True, help="Repair an invalid input surface with MeshFix (pymeshfix) instead of refusing it.")
@@ -105,7 +114,7 @@ def _read_input(path: Path, units: str, repair: bool, strict: bool):
 @preview_opt
 @common
 def command(surface, output, target_tets, max_volume, min_dihedral, radius_edge, cage_faces, render_path,
-            origin, insertion, tendon_fraction, mesher, repair, enclose, enclose_margin, units, overwrite, report_path,
+            origin, insertion, tendon_fraction, tendon_mode, tendon_ratio, mesher, repair, enclose, enclose_margin, units, overwrite, report_path,
             preview_path):
     """Tet cage, embedded render mesh, fibre field and tendon/belly regions from a surface.
 
@@ -143,6 +152,9 @@ def command(surface, output, target_tets, max_volume, min_dihedral, radius_edge,
     if enclose and mesher != "tetgen":
         raise InputError(f"--enclose needs --mesher tetgen (--mesher {mesher} makes its own boundary surface)")
     margin = DEFAULT_ENCLOSE_MARGIN if enclose_margin is None else enclose_margin
+    if tendon_ratio is not None and tendon_mode != "auto":
+        raise InputError(f"--tendon-ratio {tendon_ratio:g} given without --tendon auto; pass --tendon auto too")
+    ratio = DEFAULT_TENDON_RATIO if tendon_ratio is None else tendon_ratio
     if target_tets is None and max_volume is None and cage_faces is None:
         target_tets = DEFAULT_TARGET
     sel_o = parse_selector(origin, "--origin") if origin else None
@@ -233,7 +245,6 @@ def command(surface, output, target_tets, max_volume, min_dihedral, radius_edge,
             o_idx, i_idx = default_ends(X, bnodes)
         u = harmonic_field(X, T, o_idx, i_idx)
         fibre = fibre_directions(X, T, u)
-        region = regions(T, u, tendon_fraction)
         t0 = lap("fibres", t0)
 
         # embedding
@@ -242,6 +253,15 @@ def command(surface, output, target_tets, max_volume, min_dihedral, radius_edge,
         emb = embed_points(X, T, render.vertices)
         err = np.linalg.norm(reconstruct(X, T, emb.tet, emb.weights) - render.vertices, axis=1)
         t0 = lap("embedding", t0)
+        tendon_info = None
+        if tendon_mode == "auto":
+            from muscle_cli.geometry.fibres import tendon_by_geometry
+
+            u_render = np.clip(np.einsum("ij,ij->i", u[T[emb.tet]], emb.weights), 0.0, 1.0)
+            region, tendon_info = tendon_by_geometry(T, u, u_render, render.vertices, ratio)
+        else:
+            region = regions(T, u, tendon_fraction)
+        t0 = lap("regions", t0)
 
         cage = Cage(X, T, fibre=fibre, region=region, embed_tet=emb.tet, embed_weights=emb.weights, render=render)
         outs.write(vtu, lambda tmp: write_cage(tmp, cage, units))
@@ -278,7 +298,8 @@ def command(surface, output, target_tets, max_volume, min_dihedral, radius_edge,
             rep["mesher"] = mesher
             rep["options"] = {"target_tets": target_tets, "max_volume_m3": max_volume, "cage_faces": cage_faces,
                               "min_dihedral_deg": min_dihedral, "radius_edge": radius_edge,
-                              "tendon_fraction": tendon_fraction, "repair": repair, "enclose": enclose,
+                              "tendon_fraction": tendon_fraction, "tendon": tendon_mode,
+                              "tendon_ratio": ratio if tendon_mode == "auto" else None, "repair": repair, "enclose": enclose,
                               "enclose_margin_m": margin if enclose else None}
             rep["cage_surface"] = {"remeshed": cs.h is not None, "faces": int(len(cs.F)), "vertices": int(len(cs.V)),
                                    "edge_length_m": cs.h, "remesh_attempts": cs.attempts,
@@ -311,7 +332,8 @@ def command(surface, output, target_tets, max_volume, min_dihedral, radius_edge,
                                   "volume_increase": enc.volume_increase}
             rep["fibres"] = {"origin_nodes": int(len(o_idx)), "insertion_nodes": int(len(i_idx)),
                              "ends": "selectors" if sel_o is not None else "principal axis extremes"}
-            rep["regions"] = {"belly_tets": int((region == 0).sum()), "tendon_tets": int((region == 1).sum())}
+            rep["regions"] = {"belly_tets": int((region == 0).sum()), "tendon_tets": int((region == 1).sum()),
+                              "rule": tendon_mode, **({"auto": tendon_info} if tendon_info else {})}
             rep["timings_s"] = timings
             outs.write(rep_p, lambda tmp: tmp.write_text(rep.to_text()))
         outs.commit()

@@ -118,3 +118,55 @@ def regions(T: np.ndarray, u: np.ndarray, tendon_fraction: float) -> np.ndarray:
     ``1 - tendon_fraction``, else 0 (belly)."""
     ut = u[T].mean(axis=1)
     return ((ut < tendon_fraction) | (ut > 1.0 - tendon_fraction)).astype(np.int32)
+
+
+# bins of the harmonic coordinate for `tendon_by_geometry` (50: 7 mm per bin along a 0.35 m biceps)
+TENDON_BINS = 50
+
+
+def cross_section_radii(u_points: np.ndarray, P: np.ndarray, bins: int = TENDON_BINS) -> np.ndarray:
+    """(bins,) float64 m: the root-mean-square distance of the points ``P`` (k,3) m in each bin of
+    their harmonic coordinate ``u_points`` (k,) in [0, 1] from the bin's centroid (a circular
+    section of radius R gives R), smoothed by a 3-bin median; bins without points take their
+    nearest non-empty neighbour's value."""
+    b = np.clip((u_points * bins).astype(np.int64), 0, bins - 1)
+    cnt = np.bincount(b, minlength=bins).astype(np.float64)
+    c = np.stack([np.bincount(b, weights=P[:, k], minlength=bins) for k in range(3)], axis=1)
+    c /= np.maximum(cnt, 1.0)[:, None]
+    d2 = np.einsum("ij,ij->i", P - c[b], P - c[b])
+    r = np.sqrt(np.bincount(b, weights=d2, minlength=bins) / np.maximum(cnt, 1.0))
+    have = np.flatnonzero(cnt > 0)
+    if len(have) == 0:
+        return np.zeros(bins)
+    near = have[np.argmin(np.abs(np.arange(bins)[:, None] - have[None, :]), axis=1)]
+    r = r[near]
+    pad = np.concatenate([r[:1], r, r[-1:]])
+    return np.median(np.stack([pad[:-2], pad[1:-1], pad[2:]]), axis=0)
+
+
+def tendon_by_geometry(T: np.ndarray, u: np.ndarray, u_points: np.ndarray, P: np.ndarray, ratio: float,
+                       bins: int = TENDON_BINS) -> tuple[np.ndarray, dict]:
+    """Tendon/belly regions from the muscle's shape (``tetra --tendon auto``): the cross-section
+    radius along the harmonic coordinate (`cross_section_radii` of the render vertices ``P`` (k,3)
+    m with coordinates ``u_points`` (k,)); the belly is the run of bins around the thickest whose
+    radius is at least ``ratio`` times the thickest's, and every bin outside it is tendon (so a
+    tendon whose tip flares out, onto its bone, stays tendon). A tet of ``T`` (m,4) is tendon when
+    the mean ``u`` (n,) of its nodes falls in a tendon bin.
+    Returns (m,) int32 regions (1 tendon, 0 belly) and the figures: the radii (m) per bin, the
+    belly radius and the u ranges of the two tendons."""
+    r = cross_section_radii(u_points, P, bins)
+    top = int(np.argmax(r))
+    rb = float(r[top])
+    thick = r >= ratio * rb
+    lo = top
+    while lo > 0 and thick[lo - 1]:
+        lo -= 1
+    hi = top + 1
+    while hi < bins and thick[hi]:
+        hi += 1
+    tb = np.ones(bins, dtype=bool)
+    tb[lo:hi] = False
+    ut = np.clip((u[T].mean(axis=1) * bins).astype(np.int64), 0, bins - 1)
+    info = {"ratio": float(ratio), "bins": int(bins), "belly_radius_m": rb, "radii_m": [float(x) for x in r],
+            "origin_tendon_u": [0.0, lo / bins], "insertion_tendon_u": [hi / bins, 1.0]}
+    return tb[ut].astype(np.int32), info

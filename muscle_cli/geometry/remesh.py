@@ -672,7 +672,8 @@ def repair_sharp(V: np.ndarray, T: np.ndarray, ref: "_Projector | None" = None, 
     T = [list(f) for f in np.asarray(T).tolist()]
     cos_turn = np.cos(np.radians(max_turn_deg))
     for _ in range(rounds):
-        Ta = np.asarray(T, dtype=np.int64)
+        V, Ta, _, _, _ = remove_valence3(V, np.asarray(T, dtype=np.int64), np.zeros(len(V)), np.zeros((len(V), 3)))
+        T = Ta.tolist()
         ang = _tri_min_angle(V[Ta])
         bad = np.flatnonzero(ang < target)
         if len(bad) == 0:
@@ -692,21 +693,25 @@ def repair_sharp(V: np.ndarray, T: np.ndarray, ref: "_Projector | None" = None, 
             e = [np.linalg.norm(P[(k + 1) % 3] - P[k]) for k in range(3)]  # edge k: corner k -> k+1
             cosines = [np.dot(P[(k + 1) % 3] - P[k], P[(k + 2) % 3] - P[k]) / max(e[k] * e[(k + 2) % 3], 1e-300)
                        for k in range(3)]
+            done = False
             if min(cosines) < -0.5:  # a cap: flip the edge opposite the obtuse corner
                 k = int(np.argmin(cosines))
-                _try_flip(V, T, vf, f, (k + 1) % 3, cos_turn, dead, touched)
-            else:  # a needle: collapse its shortest edge
-                k = int(np.argmin(e))
-                _try_collapse(V, T, vf, T[f][k], T[f][(k + 1) % 3], cos_turn, dead, touched, moved)
+                done = _try_flip(V, T, vf, f, (k + 1) % 3, cos_turn, dead, touched)
+            for k in np.argsort(e, kind="stable").tolist() if not done else []:
+                # a needle (or a cap that would not flip): collapse its shortest edge that may go
+                if _try_collapse(V, T, vf, T[f][k], T[f][(k + 1) % 3], cos_turn, dead, touched, moved):
+                    break
         if not touched:
             break
-        keep = [f for i, f in enumerate(T) if i not in dead]
-        T = keep
+        T = [f for i, f in enumerate(T) if i not in dead]
         if ref is not None and moved:
             Ta = np.asarray(T, dtype=np.int64)
             idx = np.array(sorted(moved), dtype=np.int64)
             Vp, _ = ref(V[idx], vertex_normals(V, Ta)[idx])
             V[idx] = Vp
+        # (a collapse can leave a vertex of valence 3: the next round removes it first)
+        V, Ta = compact(V, np.asarray(T, dtype=np.int64))
+        T = Ta.tolist()
     Ta = np.asarray(T, dtype=np.int64)
     return compact(V, Ta)
 
