@@ -1,0 +1,214 @@
+"""`muscle tetra` and `muscle check` on real, segmentation-derived anatomy (issue #14).
+
+The three BodyParts3D muscles in ``sample_data/bodyparts3d/`` (STL, millimetres) are meshed
+raw, through the CLI, at 500, 2,000 and 10,000 tets. Every figure the issue asks for is measured
+here independently of the package where that is cheap: the STL is parsed with numpy from its
+bytes (vertices merged where they are bitwise equal, as meshio does), the cage is read back from
+the VTU with meshio, and the tet volumes, dihedral angles, boundary, containment and outside
+distances are computed here (numpy, trimesh) and compared with the command's report.
+
+Measured (2026-12, AMD EPYC, 2 cores, the other one busy with another job; `muscle tetra` wall
+time from the report, one run each; see benchmarks/RESULTS.md for the timing benchmark):
+
+| muscle | target | tets | min dihedral deg | volume error | max outside mm | s |
+|---|---|---|---|---|---|---|
+| FMA37686 long head of biceps | 500 | 497 | 8.29 | -0.31 % | 4.89 | 21.5 |
+| FMA37686 long head of biceps | 2,000 | 2,073 | 8.38 | -0.29 % | 3.01 | 18.8 |
+| FMA37686 long head of biceps | 10,000 | 10,388 | 8.07 | -0.18 % | 1.42 | 27.8 |
+| FMA37684 short head of biceps | 500 | 517 | 8.05 | -0.16 % | 5.23 | 28.8 |
+| FMA37684 short head of biceps | 2,000 | 2,057 | 8.66 | -0.22 % | 3.50 | 23.3 |
+| FMA37684 short head of biceps | 10,000 | 10,713 | 8.00 | -0.20 % | 6.95 | 27.1 |
+| FMA37668 brachialis | 500 | 490 | 8.35 | -0.19 % | 6.21 | 42.6 |
+| FMA37668 brachialis | 2,000 | 1,959 | 8.61 | -0.15 % | 3.46 | 39.3 |
+| FMA37668 brachialis | 10,000 | 10,668 | 8.32 | -0.14 % | 1.62 | 47.2 |
+
+The nine slow cases take 4 min 40 s on 2 cores (`pytest -m slow`). The `check` tests at the end
+are fast and run with `make test`: 4.4 s for the four (2.4 s for the first, which loads numba's
+cached kernels, then 0.6-0.8 s per file).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import SAMPLE
+
+BP3D = SAMPLE / "bodyparts3d"
+MUSCLES = {"FMA37686": "long head of biceps", "FMA37684": "short head of biceps", "FMA37668": "brachialis"}
+TARGETS = (500, 2000, 10000)
+MM = 1e-3
+
+
+# --- independent readers and measures --------------------------------------------------------------
+def raw_stl_triangles(path: Path) -> np.ndarray:
+    """(t,3,3) float64 mm: the triangles of a binary STL, read from its bytes (80-byte header,
+    uint32 count, 50-byte records: normal, three vertices as float32, attribute)."""
+    b = path.read_bytes()
+    n = int(np.frombuffer(b, np.uint32, 1, 80)[0])
+    assert len(b) == 84 + 50 * n, f"{path} is not a binary STL"
+    rec = np.dtype([("normal", "<f4", 3), ("v", "<f4", (3, 3)), ("attr", "<u2")])
+    return np.frombuffer(b, rec, n, 84)["v"].astype(np.float64)
+
+
+def merged(tri: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unique vertices (n,3) and triangles (t,3) of ``tri`` (t,3,3), bitwise-equal corners merged."""
+    V, inv = np.unique(tri.reshape(-1, 3), axis=0, return_inverse=True)
+    return V, inv.reshape(-1, 3)
+
+
+def enclosed_volume(tri: np.ndarray) -> float:
+    """Signed volume (units^3) enclosed by the triangles ``tri`` (t,3,3), divergence theorem."""
+    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+    return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
+
+
+def min_dihedral_deg(X: np.ndarray, T: np.ndarray) -> float:
+    """Smallest interior dihedral angle (degrees) over the tets: at each edge (i, j), the angle
+    between the other two vertices projected onto the plane normal to the edge (not the package's
+    face-normal formula)."""
+    best = 180.0
+    for i, j, k, l in ((0, 1, 2, 3), (0, 2, 1, 3), (0, 3, 1, 2), (1, 2, 0, 3), (1, 3, 0, 2), (2, 3, 0, 1)):
+        a, b = X[T[:, i]], X[T[:, j]]
+        e = (b - a) / np.linalg.norm(b - a, axis=1, keepdims=True)
+
+        def perp(p):
+            d = p - a
+            return d - np.einsum("ij,ij->i", d, e)[:, None] * e
+
+        u, w = perp(X[T[:, k]]), perp(X[T[:, l]])
+        c = np.einsum("ij,ij->i", u, w) / (np.linalg.norm(u, axis=1) * np.linalg.norm(w, axis=1))
+        best = min(best, float(np.degrees(np.arccos(np.clip(c, -1, 1))).min()))
+    return best
+
+
+def boundary_triangles(T: np.ndarray) -> np.ndarray:
+    """(b,3) outward boundary triangles of the positively oriented tets ``T`` (m,4)."""
+    faces = np.concatenate([T[:, [1, 2, 3]], T[:, [0, 3, 2]], T[:, [0, 1, 3]], T[:, [0, 2, 1]]])
+    _, inv, cnt = np.unique(np.sort(faces, axis=1), axis=0, return_inverse=True, return_counts=True)
+    return faces[cnt[inv.ravel()] == 1]
+
+
+def segment_crosses_triangle(p, q, a, b, c) -> bool:
+    """Does the segment p-q pass through the inside of the triangle a, b, c (Moller-Trumbore,
+    strict: a segment that only touches the triangle's border, or ends on it, as the edges of two
+    triangles sharing a corner do, does not count)?"""
+    d, e1, e2 = q - p, b - a, c - a
+    h = np.cross(d, e2)
+    det = e1 @ h
+    if abs(det) < 1e-30:
+        return False
+    s = p - a
+    u = (s @ h) / det
+    qv = np.cross(s, e1)
+    v = (d @ qv) / det
+    t = (e2 @ qv) / det
+    return 0 < u and 0 < v and u + v < 1 and 0 < t < 1
+
+
+def triangles_cross(A: np.ndarray, B: np.ndarray) -> bool:
+    """Do two triangles (3,3) cross? Two non-coplanar triangles in general position do iff an edge
+    of one passes through the inside of the other."""
+    return any(segment_crosses_triangle(X[i], X[(i + 1) % 3], *Y) for X, Y in ((A, B), (B, A)) for i in range(3))
+
+
+def corner_angles_deg(tri: np.ndarray) -> np.ndarray:
+    """(t,) float64: the smallest corner angle (degrees) of each triangle (t,3,3)."""
+    out = []
+    for i in range(3):
+        u = tri[:, (i + 1) % 3] - tri[:, i]
+        w = tri[:, (i + 2) % 3] - tri[:, i]
+        c = np.einsum("ij,ij->i", u, w) / (np.linalg.norm(u, axis=1) * np.linalg.norm(w, axis=1))
+        out.append(np.degrees(np.arccos(np.clip(c, -1, 1))))
+    return np.min(out, axis=0)
+
+
+def shell_count(F: np.ndarray, n: int) -> int:
+    """Connected pieces of the triangles ``F`` (t,3) over ``n`` vertices (vertices joined by edges)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+    k, _ = connected_components(coo_matrix((np.ones(len(E)), (E[:, 0], E[:, 1])), shape=(n, n)), directed=False)
+    return int(k)
+
+
+# --- tetra at 500, 2,000 and 10,000 tets ------------------------------------------------------------
+@pytest.mark.slow
+@pytest.mark.parametrize("target", TARGETS)
+@pytest.mark.parametrize("stem", list(MUSCLES))
+def test_raw_muscle_tetra(cli, tmp_path, stem, target):
+    """The issue's bars on a raw BodyParts3D muscle: exit 0, tets within +-15 % of the target, none
+    inverted, every dihedral at least 5 degrees, the cage's volume within 3 % of the surface's,
+    every render vertex embedded and the largest outside distance reported."""
+    src = BP3D / f"{stem}.stl"
+    out, rep = tmp_path / f"{stem}.vtu", tmp_path / f"{stem}.json"
+    r = cli("tetra", src, "-o", out, "--units", "mm", "--target-tets", target, "--report", rep)
+    assert r.code == 0, r.err
+    check_cage_of(src, out, json.loads(rep.read_text()), target)
+
+
+def check_cage_of(src: Path, out: Path, d: dict, target: int) -> None:
+    """The assertions of `test_raw_muscle_tetra` on the cage ``out`` made from ``src`` and its
+    report ``d`` (a function, so that a cage made outside pytest can be checked too)."""
+    import meshio
+    import trimesh
+
+    tri = raw_stl_triangles(src)
+    V, _ = merged(tri)
+    m = meshio.read(out)
+    assert bytes(np.asarray(m.field_data["units"], dtype=np.uint8)) == b"mm"   # so X is in mm, like the STL
+    X = np.asarray(m.points, dtype=np.float64)
+    T = np.asarray(m.cells_dict["tetra"], dtype=np.int64)
+
+    # the issue's bars (requirements, not measurement tolerances)
+    assert len(T) == d["tets"]
+    assert abs(len(T) / target - 1) <= 0.15, d["search"]
+    a = X[T[:, 0]]
+    vol = np.einsum("ij,ij->i", X[T[:, 1]] - a, np.cross(X[T[:, 2]] - a, X[T[:, 3]] - a)) / 6.0
+    assert int((vol <= 0).sum()) == 0 == d["inverted_tets"]
+    dmin = min_dihedral_deg(X, T)
+    assert dmin >= 5.0
+    surf_vol = enclosed_volume(tri)           # mm^3, debris shells included, as the command counts it
+    vol_err = vol.sum() / surf_vol - 1.0
+    assert abs(vol_err) <= 0.03
+
+    # the report says what the file holds. Tolerances: the same sums and angles in another order or
+    # formula, in float64 (round-off ~1e-13 relative; measured <= 3e-13); 1e-9 is far below any
+    # figure's meaning and far above that. The STL's float32 coordinates are exact in float64.
+    assert d["surface_volume_m3"] == pytest.approx(surf_vol * MM**3, rel=1e-9)
+    assert d["volume_error"] == pytest.approx(vol_err, abs=1e-9)
+    assert d["dihedral_min_deg"] == pytest.approx(dmin, abs=1e-6)
+
+    # every render vertex embedded: as many as the STL has distinct vertices, and the embedding
+    # carries each of them (weights reproduce them to round-off: 1e-9 mm is a millionth of a
+    # micrometre, at coordinates of ~1,000 mm whose float64 spacing is 1e-13 mm)
+    et = np.asarray(m.field_data["embed_tet"], dtype=np.int64).reshape(-1)   # meshio: (k, 1)
+    ew = np.asarray(m.field_data["embed_weights"], dtype=np.float64)
+    assert len(et) == len(V) == d["embedding"]["vertices"]
+    P = np.einsum("kj,kjd->kd", ew, X[T[et]])
+    from scipy.spatial import cKDTree
+
+    gap, _ = cKDTree(P).query(V)
+    assert gap.max() < 1e-9
+
+    # the largest outside distance is reported, and is what trimesh measures to the cage boundary
+    # (its exact closest point: the same geometry, so 1e-9 relative)
+    out_max = d["embedding"]["outside_max_m"]
+    assert isinstance(out_max, float) and math.isfinite(out_max)
+    cage = trimesh.Trimesh(X, boundary_triangles(T), process=False)
+    assert cage.is_watertight
+    outside = ~cage.contains(V)
+    _, dist, _ = trimesh.proximity.closest_point(cage, V)
+    assert out_max == pytest.approx(dist[outside].max() * MM, rel=1e-9)
+    # the outside count, up to the vertices on the boundary: trimesh's ray containment called a
+    # vertex 1.4e-6 mm outside inside (FMA37684 at 2,000; the command's barycentric test and its
+    # distance agree on 1.4e-6 mm). A band of 1e-4 mm (0.1 um) is 70 times that, and the mm-sized
+    # figures above are 10,000 times it.
+    near = dist < 1e-4
+    clear_out = int((outside & ~near).sum())
+    assert clear_out <= d["embedding"]["outside"] <= clear_out + int(near.sum())
