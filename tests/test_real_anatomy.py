@@ -212,3 +212,56 @@ def check_cage_of(src: Path, out: Path, d: dict, target: int) -> None:
     near = dist < 1e-4
     clear_out = int((outside & ~near).sum())
     assert clear_out <= d["embedding"]["outside"] <= clear_out + int(near.sum())
+
+
+# --- check on the raw muscles (fast) ----------------------------------------------------------------
+@pytest.mark.parametrize("stem", list(MUSCLES))
+def test_check_names_shells_intersections_and_what_tetra_does(cli, stem):
+    """`muscle check --units mm` on a raw muscle exits 0 and says what tetra will meet: the shells,
+    the self-intersections and the slivers, each with what tetra does about it; counted here from
+    the STL's bytes."""
+    src = BP3D / f"{stem}.stl"
+    r = cli("check", "--units", "mm", src)
+    assert r.code == 0, r.err
+    assert r.err == ""                                  # in mm it is a body part's size: no warning
+    tri = raw_stl_triangles(src)
+    V, F = merged(tri)
+    shells = shell_count(F, len(V))
+    ang = corner_angles_deg(tri)
+    slivers = int((ang < 5.0).sum())
+    assert shells > 1 and slivers > 0                   # the point of the data: none of it is clean
+    assert f"vertices {len(V)}, faces {len(F)}" in r.out
+    assert f"components {shells}" in r.out
+    head = f"{src}: surface usable, 3 finding(s): tetra --target-tets meshes it as said below"
+    assert r.out.startswith(head), r.out
+    line = next(ln for ln in r.out.splitlines() if ln.startswith("  shells "))
+    assert line.startswith(f"  shells {shells}, self-intersecting triangles ")
+    # the corner angle printed to 2 digits: the same float32 corners, so the same digits
+    assert line.endswith(f"sliver triangles {slivers} (min corner {ang.min():.2g} deg)"), line
+    assert f"  - {shells - 1} debris shell(s) besides the muscle" in r.out
+    assert "tetra leaves them out of the cage (those inside the muscle merge into it)" in r.out
+    assert "tetra meshes through them (inside/outside by winding number)" in r.out
+    assert f"  - {slivers} sliver triangles" in r.out and "tetra remeshes the cage surface" in r.out
+
+    # the first intersecting pair it names (1-based faces, as in the file) really crosses, and the
+    # point is their six corners' mean, printed to 4 digits in metres
+    f = next(ln for ln in r.out.splitlines() if "self-intersecting triangles (" in ln)
+    n_tri = int(line.split("self-intersecting triangles ")[1].split(",")[0])
+    assert f.startswith(f"  - {n_tri} self-intersecting triangles (") and n_tri > 0
+    i, j = (int(x) - 1 for x in f.split("first faces ")[1].split(" near")[0].split(" and "))
+    assert triangles_cross(tri[i], tri[j])
+    assert not triangles_cross(tri[i], tri[j] + 1000.0)  # the checker can say no (1 m away)
+    at = tri[[i, j]].reshape(-1, 3).mean(axis=0) * MM
+    assert f"near [{at[0]:.4g}, {at[1]:.4g}, {at[2]:.4g}] m)" in f
+
+
+def test_check_mm_file_without_units_asks_for_mm(cli):
+    """Read as metres, the long head (346 mm long) is 346 m: check warns on stderr, naming
+    --units mm, and goes on (exit 0)."""
+    src = BP3D / "FMA37686.stl"
+    r = cli("check", src)
+    assert r.code == 0, r.err
+    V, _ = merged(raw_stl_triangles(src))
+    L = float(np.ptp(V, axis=0).max())                  # mm in the file, so metres as read
+    assert L == pytest.approx(346, abs=0.5)
+    assert r.err.strip() == f"muscle check: {src}: {L:.3g} m long: did you mean --units mm?"
