@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import sys
 
@@ -130,12 +131,129 @@ def test_self_intersection_detector_counts_crossings():
 def test_tetgen_failure_is_one_line_compute_error():
     from muscle_cli.geometry.tetra import tetrahedralize
 
-    # two triangles glued back to back: closed, but encloses nothing
+    # two triangles glued back to back: closed, but encloses nothing (the tetgen package refuses it
+    # with a ValueError before TetGen runs: any exception from it becomes the one-line error)
     V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], dtype=float)
     F = np.array([[0, 1, 2], [0, 2, 1]])
     with pytest.raises(ComputeError) as e:
         tetrahedralize(V, F)
     assert "\n" not in e.value.message
+    assert "at least 4 points" in e.value.message and "try" in e.value.message
+
+
+# TetGen's own text for one of its internal errors (the tetgen package raises it as RuntimeError)
+REPAIR_TET = "Internal TetGen error within `repair_tet`."
+
+
+@pytest.fixture
+def tetgen_fails(monkeypatch):
+    """TetGen raising its `repair_tet` internal error, as the tetgen package does, on every call
+    whose minimum dihedral bound is 10 degrees (tetra's default) and, once ``state["enclose"]`` is
+    set, on every call; other calls go to the real TetGen. Returns the state dict (``calls``:
+    how many calls failed)."""
+    import tetgen
+
+    real = tetgen.TetGen
+    state = {"enclose": False, "calls": 0}
+
+    class Failing:
+        def __init__(self, *args, **kw):
+            self._tg = real(*args, **kw)
+
+        def tetrahedralize(self, **kw):
+            if kw.get("mindihedral") == 10.0 or state["enclose"]:
+                state["calls"] += 1
+                raise RuntimeError(REPAIR_TET)
+            return self._tg.tetrahedralize(**kw)
+
+    monkeypatch.setattr(tetgen, "TetGen", Failing)
+    return state
+
+
+@pytest.fixture(scope="module")
+def small_spindle_obj(tmp_path_factory):
+    # 864 triangles: meshed as it is (--max-volume) in well under a second
+    return write_obj(tmp_path_factory.mktemp("sp") / "small.obj", *spindle(rings=30, segments=12))
+
+
+def test_tetgen_internal_error_says_what_to_try(small_spindle_obj, tetgen_fails):
+    from muscle_cli.geometry.tetra import TetGenError, tetrahedralize
+    from muscle_cli.io.meshes import read_surface
+
+    m = read_surface(small_spindle_obj)
+    with pytest.raises(TetGenError) as e:
+        tetrahedralize(m.vertices, m.triangles, max_volume=2e-7)
+    msg = e.value.message
+    assert e.value.exit_code == 1 and "\n" not in msg
+    assert e.value.detail == REPAIR_TET and msg.startswith(f"TetGen failed: {REPAIR_TET[:-1]};")
+    assert "a lower minimum dihedral angle (it was 10 degrees)" in msg and "fTetWild" in msg
+    _, T = tetrahedralize(m.vertices, m.triangles, max_volume=2e-7, min_dihedral=5.0)   # what it said to try
+    assert len(T) > 0
+
+
+def test_tetgen_failure_message_names_the_options_to_try(tmp_path):
+    from muscle_cli.commands.tetra import tetgen_failure
+    from muscle_cli.geometry.tetra import TetGenError
+
+    e = TetGenError(REPAIR_TET, 10.0, None)
+    opts = dict(max_volume=None, cage_faces=None, min_dihedral=10.0, radius_edge=1.5, enclose=False, margin=1e-4)
+    err = tetgen_failure(e, tmp_path / "m.stl", target_tets=2000, **opts)
+    assert err.exit_code == 1
+    # the target 10 % either side, the dihedral bound lowered to 5, fTetWild (not installed here)
+    assert err.message == (f"{tmp_path / 'm.stl'}: TetGen failed meshing the cage (Internal TetGen error within "
+                           "`repair_tet`); its failures depend on the exact surface and bounds, so try --target-tets "
+                           "1800 or 2200, --min-dihedral 5 (it was 10), or --mesher ftetwild"
+                           + ("" if importlib.util.find_spec("pytetwild") else " (pip install pytetwild)"))
+    # --cage-faces sets the surface, so it is the one to vary; a bound already at 5 degrees or under:
+    # the radius-edge bound is loosened instead
+    err = tetgen_failure(e, tmp_path / "m.stl", target_tets=2000, **{**opts, "cage_faces": 900, "min_dihedral": 5.0})
+    assert "so try --cage-faces 810 or 990, --radius-edge 2 (it was 1.5), or --mesher ftetwild" in err.message
+    # TetGen's self-intersection error: no dihedral bound helps, another surface does
+    err = tetgen_failure(TetGenError("The input surface mesh contain self-intersections.", 10.0, None),
+                         tmp_path / "m.stl", target_tets=500, **opts)
+    assert "so try --target-tets 450 or 550, or --mesher ftetwild" in err.message
+
+
+def test_cli_tetgen_internal_error_exits_1_with_what_to_try(small_spindle_obj, cli, tmp_path, tetgen_fails):
+    # the input meshed as it is (a remeshed cage takes seconds to reach TetGen; the messages for
+    # --target-tets are checked above): another volume bound (x0.8, x1.25), or a remeshed cage
+    src = small_spindle_obj
+    out, rep = tmp_path / "c.vtu", tmp_path / "c.json"
+    r = cli("tetra", src, "-o", out, "--max-volume", "2e-7", "--report", rep)
+    assert r.code == 1 and tetgen_fails["calls"] == 1
+    err = r.err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert f"{src}: TetGen failed meshing the cage (Internal TetGen error within `repair_tet`)" in err
+    assert ("so try --max-volume 1.6e-07 or 2.5e-07, --target-tets 2000 instead of --max-volume (a remeshed cage "
+            "surface), --min-dihedral 5 (it was 10), or --mesher ftetwild") in err
+    assert not out.exists() and not rep.exists() and not (tmp_path / "c.render.obj").exists()
+    # ... and what it says works: with the suggested --min-dihedral the (real) TetGen meshes it
+    r = cli("tetra", src, "-o", out, "--max-volume", "2e-7", "--report", rep, "--min-dihedral", "5")
+    assert r.code == 0, r.err
+    d = json.loads(rep.read_text())
+    assert d["inverted_tets"] == 0 and d["dihedral_min_deg"] >= 5.0   # tetra's promise still holds
+
+
+def test_cli_tetgen_internal_error_on_the_enclose_surface(small_spindle_obj, cli, tmp_path, tetgen_fails, monkeypatch):
+    # TetGen failing on the pushed --enclose surface only (every call after the cage's slivers are
+    # mended, the last step before --enclose): fTetWild does not go with --enclose, so it is not
+    # offered; a larger margin (another pushed surface) is
+    import muscle_cli.geometry.tetra as gt
+
+    real = gt.mend_slivers
+
+    def then_fail(*a, **kw):
+        out = real(*a, **kw)
+        tetgen_fails["enclose"] = True
+        return out
+
+    monkeypatch.setattr(gt, "mend_slivers", then_fail)
+    out = tmp_path / "e.vtu"
+    r = cli("tetra", small_spindle_obj, "-o", out, "--max-volume", "2e-7", "--min-dihedral", "8", "--enclose")
+    assert r.code == 1 and tetgen_fails["calls"] == 1 and len(r.err.strip().splitlines()) == 1, r.err
+    assert "TetGen failed meshing the --enclose surface (Internal TetGen error within `repair_tet`)" in r.err
+    assert "--enclose-margin 0.0002" in r.err and "--min-dihedral 5 (it was 8)" in r.err
+    assert "ftetwild" not in r.err and not out.exists()
 
 
 # --- embedding --------------------------------------------------------------------------------

@@ -40,6 +40,44 @@ def parse_selector(text: str, option: str):
     return parse(data, option)
 
 
+def tetgen_failure(e, surface: Path, *, target_tets: int | None, max_volume: float | None, cage_faces: int | None,
+                   min_dihedral: float, radius_edge: float, enclose: bool, margin: float,
+                   in_enclose: bool = False) -> ComputeError:
+    """The one-line `ComputeError` for a `muscle_cli.geometry.tetra.TetGenError` ``e`` met while
+    meshing ``surface`` with these options (``in_enclose``: meshing the pushed --enclose surface):
+    TetGen's own words and the options to try. TetGen's internal errors (``repair_tet``,
+    ``flipnm``, ...) depend on the exact surface and bounds it is given, so a tet count or volume
+    bound 10 % either side (a different cage surface, different Steiner points), a lower
+    --min-dihedral (a looser bound for TetGen's refinement and sliver removal; tetra mends slivers
+    to 8 degrees itself afterwards) or fTetWild (another algorithm) gets through."""
+    import importlib.util
+
+    selfx = "self-intersect" in e.detail.lower()
+    tries = []
+    if cage_faces:
+        tries.append(f"--cage-faces {round(0.9 * cage_faces)} or {round(1.1 * cage_faces)}")
+    elif target_tets:
+        tries.append(f"--target-tets {round(0.9 * target_tets)} or {round(1.1 * target_tets)}")
+    if max_volume:
+        tries.append(f"--max-volume {0.8 * max_volume:.3g} or {1.25 * max_volume:.3g}")
+        if not cage_faces:
+            tries.append(f"--target-tets {DEFAULT_TARGET} instead of --max-volume (a remeshed cage surface)")
+    if in_enclose:
+        tries.append(f"--enclose-margin {2 * margin:g}")
+    if not selfx:
+        if min_dihedral > 5.0:
+            tries.append(f"--min-dihedral 5 (it was {min_dihedral:g})")
+        elif radius_edge < 2.0:
+            tries.append(f"--radius-edge 2 (it was {radius_edge:g})")
+    if not enclose:  # fTetWild makes its own boundary: it does not go with --enclose
+        have = importlib.util.find_spec("pytetwild") is not None
+        tries.append("--mesher ftetwild" + ("" if have else " (pip install pytetwild)"))
+    where = "the --enclose surface" if in_enclose else "the cage"
+    advice = tries[0] if len(tries) == 1 else ", ".join(tries[:-1]) + ", or " + tries[-1]
+    return ComputeError(f"{surface}: TetGen failed meshing {where} ({e.detail.rstrip('.')}); its failures depend on "
+                        f"the exact surface and bounds, so try {advice}")
+
+
 def _read_input(path: Path, units: str, repair: bool, strict: bool):
     """The input surface (ObjMesh), repaired with MeshFix when asked and needed; returns
     (mesh, repaired: bool). ``strict``: the surface is meshed as it is, so it must not cross itself
@@ -189,8 +227,15 @@ def command(surface, output, target_tets, max_volume, min_dihedral, radius_edge,
             log.warning(f"{surface}: {line}")
         t0 = lap("diagnose", t0)
 
-        cm = mesh_cage(mesh.vertices, mesh.triangles, target_tets=target_tets, max_volume=max_volume,
-                       cage_faces=cage_faces, radius_edge=radius_edge, min_dihedral=min_dihedral, mesher=mesher)
+        from muscle_cli.geometry.tetra import TetGenError
+
+        failed = dict(surface=surface, target_tets=target_tets, max_volume=max_volume, cage_faces=cage_faces,
+                      min_dihedral=min_dihedral, radius_edge=radius_edge, enclose=enclose, margin=margin)
+        try:
+            cm = mesh_cage(mesh.vertices, mesh.triangles, target_tets=target_tets, max_volume=max_volume,
+                           cage_faces=cage_faces, radius_edge=radius_edge, min_dihedral=min_dihedral, mesher=mesher)
+        except TetGenError as e:
+            raise tetgen_failure(e, **failed) from None
         X, T = cm.X, cm.T
         for line in cm.log:
             log.debug(line)
@@ -204,8 +249,11 @@ def command(surface, output, target_tets, max_volume, min_dihedral, radius_edge,
             enc = enclose_surface(cm.surface.V, cm.surface.F, render.vertices, margin)
             # the volume bound scaled with the volume, so the tet count stays where the search put it
             mv = cm.max_volume * (1.0 + enc.volume_increase) if cm.max_volume else None
-            cm.X, cm.T = tetrahedralize(enc.V, cm.surface.F, mesher="tetgen", max_volume=mv, radius_edge=radius_edge,
-                                        min_dihedral=min_dihedral)
+            try:
+                cm.X, cm.T = tetrahedralize(enc.V, cm.surface.F, mesher="tetgen", max_volume=mv, radius_edge=radius_edge,
+                                            min_dihedral=min_dihedral)
+            except TetGenError as e:
+                raise tetgen_failure(e, **failed, in_enclose=True) from None
             cm.surface = CageSurface(enc.V, cm.surface.F, cm.surface.h, cm.surface.attempts, cm.surface.thin)
             cm.tetgen_runs += 1
             mend_slivers(cm, boundary_move=0.0)  # the pushed surface stays where it encloses

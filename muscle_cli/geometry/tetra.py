@@ -138,6 +138,21 @@ def _positive(X: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return X, T
 
 
+class TetGenError(ComputeError):
+    """TetGen failed inside (its internal errors, e.g. "Internal TetGen error within `repair_tet`",
+    or any other exception from the ``tetgen`` package): ``detail`` is its own message on one
+    line, ``min_dihedral`` and ``max_volume`` the bounds it was given. Such errors depend on the
+    exact surface and bounds, so a slightly different volume bound or tet count, a lower minimum
+    dihedral angle or fTetWild gets through; the message says so, and `muscle tetra` rewrites the
+    advice in terms of its own options."""
+
+    def __init__(self, detail: str, min_dihedral: float, max_volume: float | None):
+        self.detail, self.min_dihedral, self.max_volume = detail, min_dihedral, max_volume
+        super().__init__(f"TetGen failed: {detail.rstrip('.')}; TetGen's failures depend on the exact surface and "
+                         f"bounds, so try another volume bound or tet count, a lower minimum dihedral angle (it was "
+                         f"{min_dihedral:g} degrees) or fTetWild")
+
+
 def tetrahedralize(V: np.ndarray, F: np.ndarray, *, mesher: str = "tetgen", max_volume: float | None = None,
                    radius_edge: float = 1.5, min_dihedral: float = 10.0, edge_length: float | None = None,
                    steiner_limit: int = 1_000_000) -> tuple[np.ndarray, np.ndarray]:
@@ -148,7 +163,8 @@ def tetrahedralize(V: np.ndarray, F: np.ndarray, *, mesher: str = "tetgen", max_
     TetGen's sliver optimisation. fTetWild: ``edge_length`` (m) is its ideal edge length; the
     boundary is an approximation of the input within 1e-3 of the bounding box.
     Returns ``X`` (n,3) float64 m, ``T`` (m,4) int64, all tets positive. Failures raise
-    `ComputeError` (one line); a missing optional package raises `InputError` naming it.
+    `ComputeError` (one line; `TetGenError` for TetGen's, saying what to try); a missing optional
+    package raises `InputError` naming it.
     """
     V = np.ascontiguousarray(V, dtype=np.float64)
     F = np.ascontiguousarray(F, dtype=np.int32)
@@ -167,7 +183,8 @@ def tetrahedralize(V: np.ndarray, F: np.ndarray, *, mesher: str = "tetgen", max_
                 fixedvolume=bool(max_volume), maxvolume=float(max_volume) if max_volume else -1.0,
                 optmaxdihedral=165.0, opt_iterations=10, steinerleft=int(steiner_limit), quiet=True)
         except Exception as e:  # TetGen reports every failure as RuntimeError with its own text
-            raise ComputeError(f"TetGen failed: {' '.join(str(e).split())[:200]}") from None
+            raise TetGenError(" ".join(str(e).split())[:200] or type(e).__name__, float(min_dihedral),
+                              max_volume) from None
         finally:
             for p in litter:
                 if os.path.exists(p):
