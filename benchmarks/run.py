@@ -1,7 +1,9 @@
 """`make bench`: run every benchmark module in this folder and write benchmarks/RESULTS.md.
 
 Each ``bench_*.py`` defines ``run() -> str`` returning a Markdown section (its tables, with
-medians and the settings used). Timing lives here, never in tests.
+medians and the settings used). Timing lives here, never in tests. ``run.py bench_NAME ...`` runs
+those sections only and keeps the others, and the header, from the previous RESULTS.md; every
+section's footer gives its date, commit and machine.
 """
 
 from __future__ import annotations
@@ -42,9 +44,16 @@ def main() -> int:
     rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=HERE, capture_output=True, text=True).stdout.strip()
     head = (f"# Benchmark results\n\nMachine: {machine()}.\nDate: {datetime.date.today().isoformat()}; commit {rev or '?'}.\n"
             "Regenerate with `make bench` (all) or `python benchmarks/run.py bench_NAME ...` (those sections only,\n"
-            "the others kept from the previous RESULTS.md). Medians of repeated runs unless stated.\n")
+            "the others kept from the previous RESULTS.md, and this header with them: each section's footer says\n"
+            "when, at which commit and on what machine it was measured). Medians of repeated runs unless stated.\n")
     out = HERE / "RESULTS.md"
-    old = _sections(out.read_text()) if out.exists() else {}
+    prev = out.read_text() if out.exists() else ""
+    old = _sections(prev)
+    if only and old:
+        # a partial run keeps the header (its machine and date are those of the sections it keeps);
+        # the sections it re-runs say their own in their footer
+        head = prev[:prev.index("<!-- bench_")].rstrip("\n") + "\n"
+    where = f"{datetime.date.today().isoformat()}, commit {rev or '?'}, {machine()}"
     failed = 0
     ran = 0
     for f in sorted(HERE.glob("bench_*.py")):
@@ -61,7 +70,8 @@ def main() -> int:
         except Exception as e:  # one broken benchmark must not lose the others' figures
             failed += 1
             text = f"## {f.stem}\n\nFAILED: {type(e).__name__}: {e}\n"
-        old[f.stem] = f"<!-- {f.stem} -->\n" + text.rstrip() + f"\n\n(section run time {time.perf_counter() - t0:.0f} s)\n"
+        old[f.stem] = (f"<!-- {f.stem} -->\n" + text.rstrip()
+                       + f"\n\n(section run time {time.perf_counter() - t0:.0f} s; measured {where})\n")
         ran += 1
         out.write_text(head + "\n" + "\n".join(old[k] for k in sorted(old)))   # after every section
     if not ran:
