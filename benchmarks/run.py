@@ -73,12 +73,19 @@ def main() -> int:
         old[f.stem] = (f"<!-- {f.stem} -->\n" + text.rstrip()
                        + f"\n\n(section run time {time.perf_counter() - t0:.0f} s; measured {where})\n")
         ran += 1
-        out.write_text(head + "\n" + "\n".join(old[k] for k in sorted(old)))   # after every section
+        out.write_text(_joined(head, old))   # after every section
     if not ran:
         print("no benchmarks found", file=sys.stderr)
         return 2
     print(f"wrote {out}")
     return 1 if failed else 0
+
+
+def _joined(head: str, sections: dict) -> str:
+    """RESULTS.md: the header, then the sections by name, one blank line between any two (the
+    sections as read back keep the blank lines after them: joined as they are, every partial run
+    added one more)."""
+    return head.rstrip("\n") + "\n\n" + "\n".join(sections[k].rstrip("\n") + "\n" for k in sorted(sections))
 
 
 def _sections(text: str) -> dict:
