@@ -238,7 +238,7 @@ def test_check_names_shells_intersections_and_what_tetra_does(cli, stem):
     assert line.startswith(f"  shells {shells}, self-intersecting triangles ")
     # the corner angle printed to 2 digits: the same float32 corners, so the same digits
     assert line.endswith(f"sliver triangles {slivers} (min corner {ang.min():.2g} deg)"), line
-    assert f"  - {shells - 1} debris shell(s) besides the muscle" in r.out
+    assert f"  - {shells - 1} debris shell(s) besides the main one of" in r.out
     assert "tetra leaves them out of the cage (those inside the muscle merge into it)" in r.out
     assert "tetra meshes through them (inside/outside by winding number)" in r.out
     assert f"  - {slivers} sliver triangles" in r.out and "tetra remeshes the cage surface" in r.out

@@ -344,7 +344,9 @@ def test_cli_selectors_pick_the_ends(spindle_obj, cli, tmp_path):
 
     out = tmp_path / "e.vtu"
     o = '{"box": {"min": [-1, -1, -1], "max": [1, 1, 0.0]}}'
-    i = '{"sphere": {"center": [0, 0, 0.253], "radius": 0.004}}'
+    # 6 mm: at 600 tets (13.4 mm edges) the 3 mm tendon is kept as a rod of radius 0.3 h = 4.0 mm,
+    # so the nodes of its tip lie on a ring 4.0 mm from the axis (a 4 mm sphere missed them)
+    i = '{"sphere": {"center": [0, 0, 0.253], "radius": 0.006}}'
     r = cli("tetra", spindle_obj, "-o", out, "--target-tets", "600", "--origin", o, "--insertion", i)
     assert r.code == 0, r.err
     c = read_cage(out)

@@ -88,7 +88,7 @@ def findings(d: SurfaceDiagnosis, remeshed: bool = True) -> list[str]:
         vol = sum(abs(s["volume_m3"]) for s in d.debris)
         what = ("tetra leaves them out of the cage (those inside the muscle merge into it); they stay in the "
                 "render mesh, embedded" if remeshed else "tetra --max-volume alone refuses them; use --target-tets")
-        out.append(f"{len(d.debris)} debris shell(s) besides the muscle ({d.shells[0]['triangles']} triangles): "
+        out.append(f"{len(d.debris)} debris shell(s) besides the main one of {d.shells[0]['triangles']} triangles: "
                    f"largest {big['triangles']} triangles, {_mm(big['size_m'])} across; {vol * 1e9:.3g} mm^3 in all; {what}")
     if d.intersecting_pairs:
         at = ", ".join(f"{x:.4g}" for x in d.first_point)
