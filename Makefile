@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: setup test test-all demo bench golden sample clean
+.PHONY: setup test test-all demo demo-real bench golden sample clean
 
 setup: $(STAMP)
 
@@ -28,6 +28,12 @@ demo: setup
 	$(BIN)/muscle run pipelines/arm.yaml
 	@echo "Previews: build/arm/*.png (one per stage) and build/arm/simulate.png (the contraction);"
 	@echo "report page: build/arm/index.html (opens from disk in any browser)"
+
+# The same workflow on real scan-derived anatomy (pipelines/arm_bodyparts3d.yaml, the BodyParts3D
+# arm in sample_data/bodyparts3d/) into build/arm_bodyparts3d/.
+demo-real: setup
+	$(BIN)/muscle run pipelines/arm_bodyparts3d.yaml
+	@echo "Previews: build/arm_bodyparts3d/*.png; report page: build/arm_bodyparts3d/index.html"
 
 bench: setup
 	$(BIN)/python -m pip install --quiet -e '.[test,bench]'
