@@ -92,13 +92,14 @@ class SolidSurface:
     dropped: list
 
 
-def solid_voxel(V: np.ndarray, h: float | None = None) -> float:
+def solid_voxel(V: np.ndarray, h: float | None = None, pad: float = 0.0) -> float:
     """Voxel edge (m) for `solid_of` on the surface with vertices ``V`` (n,3) m, for a cage of
-    edge length ``h`` (m, optional): ``min(diag / 300, h / 6)``, enlarged to stay within the node
-    budget."""
+    edge length ``h`` (m, optional): ``min(diag / 300, h / 6)``, enlarged to keep the grid, with
+    ``pad`` (m) on every side, within the node budget."""
     V = np.asarray(V, dtype=np.float64)
     ext = V.max(axis=0) - V.min(axis=0)
     diag = float(np.linalg.norm(ext))
+    ext = ext + 2.0 * float(pad)
     d = diag / DIAG_DIVISIONS
     if h is not None:
         d = min(d, h / VOXELS_PER_EDGE)
