@@ -305,7 +305,7 @@ def command(surface, output, target_tets, max_volume, min_dihedral, radius_edge,
         if tendon_mode == "auto":
             from muscle_cli.geometry.fibres import tendon_by_geometry
 
-            u_render = np.clip(np.einsum("ij,ij->i", u[T[emb.tet]], emb.weights), 0.0, 1.0)
+            u_render = np.clip(reconstruct(u[:, None], T, emb.tet, emb.weights)[:, 0], 0.0, 1.0)
             region, tendon_info = tendon_by_geometry(T, u, u_render, render.vertices, ratio)
         else:
             region = regions(T, u, tendon_fraction)

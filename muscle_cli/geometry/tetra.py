@@ -273,16 +273,22 @@ def solid_for(V: np.ndarray, F: np.ndarray, h: float):
     thicken thin parts for cages up to four times as coarse."""
     from muscle_cli.geometry.solid import solid_of
 
-    return solid_of(V, F, solid_voxel_for(V, h, rod_radius(4.0 * h)), pad=rod_radius(4.0 * h))
+    return solid_of(V, F, solid_voxel_for(V, h), pad=solid_pad(h))
 
 
-def solid_voxel_for(V: np.ndarray, h: float, pad: float = 0.0) -> float:
+def solid_pad(h: float) -> float:
+    """How far (m) the solid's grid reaches beyond the surface for cages of edge length up to
+    about ``h`` (m): the rod radius of a cage four times coarser, so a rebuild is rarely needed."""
+    return rod_radius(4.0 * h)
+
+
+def solid_voxel_for(V: np.ndarray, h: float) -> float:
     """Voxel (m) of the solid for a cage of edge length ``h`` (m): `solid_voxel`'s, but no finer
     than the bounding-box diagonal / 300 unless ``h`` asks for it (an edge of ``h`` / 6, the
     thin-part floor's half)."""
     from muscle_cli.geometry.solid import solid_voxel
 
-    return solid_voxel(V, h, pad)
+    return solid_voxel(V, h, solid_pad(h))
 
 
 def remesh_surface(solid, h: float, max_attempts: int = 8) -> CageSurface:
@@ -430,7 +436,7 @@ def mesh_cage(V: np.ndarray, F: np.ndarray, *, target_tets: int | None = None, m
         nonlocal solid
         # a grid too coarse for this edge length (by 2x: the search moves h by less than that on
         # its way to the target), or not reaching far enough out, is rebuilt
-        if solid is None or rod_radius(h) > solid.pad or solid.voxel > 2.0 * solid_voxel_for(V, h, rod_radius(4.0 * h)):
+        if solid is None or rod_radius(h) > solid.pad or solid.voxel > 2.0 * solid_voxel_for(V, h):
             t0 = time.perf_counter()
             solid = solid_for(V, F, h)
             timings["solid_s"] += time.perf_counter() - t0
