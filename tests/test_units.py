@@ -277,10 +277,10 @@ def _check_stderr_lines(r) -> list[str]:
                     "(set MUSCLE_REAL_DATA to the folder holding FMA23130.stl)")
 def test_real_mm_humerus_warns_without_units_and_not_with_mm(cli):
     r = cli("check", HUMERUS_STL)
-    assert r.code == 0 and "surface OK" in r.out
+    assert r.code == 0 and "surface usable" in r.out   # usable: 124 sliver triangles, a finding
     assert _check_stderr_lines(r) == [f"muscle check: {HUMERUS_STL}: 307 m long: did you mean --units mm?"]
     r = cli("check", "--units", "mm", HUMERUS_STL)
-    assert r.code == 0 and "surface OK" in r.out and _check_stderr_lines(r) == []
+    assert r.code == 0 and "surface usable" in r.out and _check_stderr_lines(r) == []   # 124 sliver triangles: a finding
 
 
 def test_mm_surface_warns_in_check_and_in_commands_once(cli, tmp_path):
@@ -305,7 +305,11 @@ def test_sample_data_does_not_warn(cli):
     files = sorted(SAMPLE.glob("*.obj"))
     assert len(files) == 4
     r = cli("check", *files)
-    assert r.code == 0 and r.out.count("surface OK") == 4 and _check_stderr_lines(r) == []
+    # no size warning on stderr; the summaries say OK or usable (the brachialis has 30 sliver
+    # triangles, the forearm is two bones: findings that check reports on stdout)
+    assert r.code == 0 and r.out.count("surface OK") + r.out.count("surface usable") == 4 and _check_stderr_lines(r) == []
+    # the forearm's ulna (0.8 of the radius' volume) is a second part, not debris
+    assert "1 more shell(s) besides the largest that are separate parts" in r.out and "debris" not in r.out
 
 
 def test_a_marked_cage_of_the_wrong_size_says_how_it_was_made(cli, tmp_path):

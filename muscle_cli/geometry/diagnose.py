@@ -40,8 +40,15 @@ class SurfaceDiagnosis:
 
     @property
     def debris(self) -> list:
-        """The shells after the largest."""
-        return self.shells[1:]
+        """The shells after the largest that are small beside it (under `PART_FRACTION` of its
+        volume: specks of the segmentation)."""
+        return [s for s in self.shells[1:] if abs(s["volume_m3"]) < PART_FRACTION * abs(self.shells[0]["volume_m3"])]
+
+    @property
+    def parts(self) -> list:
+        """The shells after the largest that are not debris: separate parts in one file (the radius
+        and ulna of a forearm, two heads of a muscle)."""
+        return [s for s in self.shells[1:] if abs(s["volume_m3"]) >= PART_FRACTION * abs(self.shells[0]["volume_m3"])]
 
     @property
     def clean(self) -> bool:
@@ -74,6 +81,11 @@ def diagnose(V: np.ndarray, F: np.ndarray) -> SurfaceDiagnosis:
     return d
 
 
+# A shell of at least this fraction of the largest one's volume is a part, not debris (the
+# BodyParts3D muscles' debris is under 2e-5 of the muscle; the sample forearm's ulna is 0.9 of its radius)
+PART_FRACTION = 0.1
+
+
 def _mm(x: float) -> str:
     return f"{x * 1000:.3g} mm"
 
@@ -90,6 +102,12 @@ def findings(d: SurfaceDiagnosis, remeshed: bool = True) -> list[str]:
                 "render mesh, embedded" if remeshed else "tetra --max-volume alone refuses them; use --target-tets")
         out.append(f"{len(d.debris)} debris shell(s) besides the main one of {d.shells[0]['triangles']} triangles: "
                    f"largest {big['triangles']} triangles, {_mm(big['size_m'])} across; {vol * 1e9:.3g} mm^3 in all; {what}")
+    if d.parts:
+        what = ("tetra meshes the largest only (the others stay in the render mesh, embedded in its nearest tets): "
+                "give each part its own file" if remeshed else "tetra meshes them all as one cage")
+        out.append(f"{len(d.parts)} more shell(s) besides the largest that are separate parts (the largest of them "
+                   f"{abs(max(d.parts, key=lambda x: abs(x['volume_m3']))['volume_m3']) * 1e9:.3g} mm^3, the largest "
+                   f"shell {abs(d.shells[0]['volume_m3']) * 1e9:.3g} mm^3); {what}")
     if d.intersecting_pairs:
         at = ", ".join(f"{x:.4g}" for x in d.first_point)
         what = ("tetra meshes through them (inside/outside by winding number)" if remeshed else
