@@ -288,3 +288,80 @@ def test_ramp_needs_the_start_and_a_time():
         ContactTerm(T, tet, w, [Plane(0.0)], offset=0.001, stiffness=10.0, ramp=0.1)
     with pytest.raises(ValueError, match="ramp: expected a time >= 0 s, got -1"):
         ContactTerm(T, tet, w, [Plane(0.0)], offset=0.001, stiffness=10.0, ramp=-1.0, x0=X)
+
+
+def _two_balls():
+    """Two closed icospheres (r 30 mm) whose centres are 36 mm apart: one surface that
+    intersects itself, like a scan mesh's overlapping sheets; inside is the union."""
+    import trimesh
+
+    ball = trimesh.creation.icosphere(subdivisions=4, radius=0.03)
+    V0, T0 = np.asarray(ball.vertices), np.asarray(ball.faces, dtype=np.int64)
+    c = np.array([[0.0, 0.0, 0.0], [0.036, 0.0, 0.0]])
+    return np.concatenate([V0 + c[0], V0 + c[1]]), np.concatenate([T0, T0 + len(V0)]), c
+
+
+def test_surface_collider_signs_a_self_intersecting_surface_by_winding_number():
+    """Inside the union of two overlapping balls, near the sheet of one that lies inside the
+    other, the closest feature's pseudonormal says "outside"; the collider's sign must say
+    inside there, as the analytic union does."""
+    from muscle_cli.fem.colliders import SurfaceCollider
+    from muscle_cli.geometry.bvh import BVH
+
+    V, T, c = _two_balls()
+    bvh = BVH.build(V, T)
+    col = SurfaceCollider(bvh, V)
+    rng = np.random.default_rng(5)
+    P = np.column_stack([rng.uniform(-0.035, 0.071, 20000), rng.uniform(-0.035, 0.035, (20000, 2))])
+    r = np.min(np.linalg.norm(P[:, None, :] - c[None], axis=2), axis=1)
+    # the facets lie within the sagitta of the sphere (r (1 - cos(edge/r)), ~0.03 mm at
+    # subdivision 4) of the true sphere: points 0.2 mm off every true surface are classified
+    # unambiguously by the analytic union
+    d_surf = np.min(np.abs(np.linalg.norm(P[:, None, :] - c[None], axis=2) - 0.03), axis=1)
+    P, r = P[d_surf > 2e-4], r[d_surf > 2e-4]
+    inside = r < 0.03
+    pseudo, _, _, _ = bvh.signed_distance(P)
+    assert np.sum((pseudo < 0) != inside) > 500      # the pseudonormal sign fails here...
+    phi, g = col.phi_grad(P)
+    assert np.array_equal(phi < 0, inside)           # ...the winding number does not
+    assert np.array_equal(np.abs(phi), np.abs(pseudo))   # the same distance
+    # the gradient is the unit direction of steepest increase: +(P - Q)/|P - Q| outside
+    assert np.allclose(np.linalg.norm(g, axis=1), 1.0, atol=1e-12)
+
+
+def test_contact_on_a_self_intersecting_surface_equals_querying_every_vertex():
+    """The lazy term's cached winding signs give, at every evaluation of a random walk through
+    the two balls' overlap, the energy and gradient of querying every vertex exactly; and
+    winding numbers are computed for a small share of the queries (the cache works)."""
+    from muscle_cli.fem.colliders import SurfaceCollider
+    from muscle_cli.geometry.bvh import BVH
+
+    V, T, _ = _two_balls()
+    col = SurfaceCollider(BVH.build(V, T), V)
+    calls, counting = [], [True]    # winding numbers the term asks for (not the brute force's)
+    wsign = col.winding_sign
+    col.winding_sign = lambda P: (counting[0] and calls.append(len(P)), wsign(P))[1]
+    X, T4 = box_tets(3, 3, 3, size=(0.012, 0.012, 0.012))
+    X = X + [0.012, -0.006, 0.018]     # straddles the inner sheets near the balls' rim circle
+    rng = np.random.default_rng(8)
+    tet, w = _embedded(X, T4, rng, k=2000)
+    term = ContactTerm(T4, tet, w, [col], offset=0.002, stiffness=1000.0)
+    x = X.copy()
+    for step in range(20):
+        term.begin_step(x, 0.01)
+        for _ in range(3):
+            xt = x + rng.normal(scale=2e-4, size=x.shape)
+            g = np.zeros_like(x)
+            e, _ = term.add(xt, g, None)
+            counting[0] = False
+            eb, gb = _brute(term, xt)
+            counting[0] = True
+            # the same nonzero terms summed in another order: equal to rounding
+            assert e == pytest.approx(eb, rel=1e-12, abs=1e-300)
+            assert np.max(np.abs(g - gb)) <= 1e-12 * max(np.max(np.abs(gb)), 1e-300)
+        x = x + [0.0, 0.0, -0.0005] + rng.normal(scale=1e-4, size=x.shape)
+    assert term.active_count > 50
+    # winding numbers for 18 % of the queried points (21,011 of 117,992: a vertex's sign stays
+    # valid while it moves less than its distance to the surface); 0.6 fails if it were every
+    # query (brute-force signing) while leaving room for another walk
+    assert 0 < sum(calls) < 0.6 * term.queries, (sum(calls), term.queries)

@@ -14,6 +14,9 @@ step), ``snapshot()`` and ``moved_since(snapshot) -> m`` (an upper bound of how 
 point moved since the snapshot, for the candidate-set cache), ``bounds`` ((3,), (3,)) m and
 ``lipschitz`` (a bound of |grad phi|; 1 when absent) and ``query(P, max_dist, seeds) -> (phi, grad)`` (exact where ``|phi| <= max_dist``, nan
 beyond it; ``seeds`` (k,) int64 per-point search hints, updated in place; absent: ``phi_grad``).
+A surface whose ``query`` signs by pseudonormals also has ``winding_sign(P)`` and
+``moved_total`` (m): the contact term corrects ``query``'s signs with it, caching each vertex's
+sign while it stays closer to where it was taken than the surface was then.
 """
 
 from __future__ import annotations
@@ -100,18 +103,42 @@ class SDFCollider:
         return phi, g @ self.R.T
 
 
+def flip_to_winding(phi, grad, sign):
+    """Make ``phi`` (k,) m and ``grad`` (k,3) agree with ``sign`` (k,) +-1 (in place): a point
+    whose pseudonormal sign disagrees gets -phi and -grad (the same distance, the other side)."""
+    flip = sign * phi < 0.0
+    phi[flip] = -phi[flip]
+    grad[flip] = -grad[flip]
+
+
 class SurfaceCollider:
-    """Another muscle's render surface, rigid: BVH signed distance. ``max_dist`` prunes the
-    search: farther points get phi = +-inf (and gradient 0)."""
+    """Another muscle's render surface, rigid: BVH distance, signed by the generalised winding
+    number (Jacobson et al. 2013), so a scan mesh's self-intersections, inner debris shells and
+    slivers cannot flip it: the pseudonormal sign of such a surface is wrong up to 5 mm from it
+    at 0.25 % of the points near the BodyParts3D brachialis, and each wrong sign is a jump of
+    ``2 |phi|`` in the penalty energy that stalls Newton's line search. On a clean closed mesh
+    both signs agree, so nothing changes there. ``max_dist`` prunes the search: farther points
+    get phi = +-inf (and gradient 0). ``moved_total`` (m): how far the surface has moved in all
+    (0 here; a deforming surface adds each refit's move), for callers' sign caches."""
 
     lipschitz = 1.0   # an exact distance
+    moved_total = 0.0
 
     def __init__(self, bvh, V):
         self.bvh = bvh
         self.bounds = (V.min(axis=0), V.max(axis=0))
 
+    def winding_sign(self, P) -> np.ndarray:
+        """(k,) float64: -1 inside (winding number > 1/2), +1 outside, at P (k,3) m."""
+        return np.where(self.bvh.winding_number(P) > 0.5, -1.0, 1.0)
+
     def phi_grad(self, P, max_dist=np.inf):
         phi, grad, _, _ = self.bvh.signed_distance(P, max_dist=max_dist)
+        hit = np.flatnonzero(np.isfinite(phi))   # misses are already winding-signed
+        if len(hit):
+            ph, gh = phi[hit], grad[hit]
+            flip_to_winding(ph, gh, self.winding_sign(np.ascontiguousarray(P[hit])))
+            phi[hit], grad[hit] = ph, gh
         return phi, grad
 
     def query(self, P, max_dist, seeds):
@@ -132,6 +159,7 @@ class DeformingSurfaceCollider(SurfaceCollider):
         self.bvh = BVH.build(self.V, np.ascontiguousarray(T, dtype=np.int64))
         self.bounds = (self.V.min(axis=0), self.V.max(axis=0))
         self.refits = 0
+        self.moved_total = 0.0
 
     def surface(self, x) -> np.ndarray:
         """(k,3) m: the render vertices at combined cage positions x (n,3) m."""
@@ -140,6 +168,7 @@ class DeformingSurfaceCollider(SurfaceCollider):
     def begin_step(self, x_n, t1) -> None:
         V = self.surface(x_n)
         if not np.array_equal(V, self.V):
+            self.moved_total += self.moved_since(V)
             self.V = V
             self.bvh.refit(V)
             self.bounds = (V.min(axis=0), V.max(axis=0))

@@ -49,6 +49,8 @@ import math
 import numpy as np
 from numba import njit
 
+from muscle_cli.fem.colliders import flip_to_winding
+
 
 @njit(cache=True)
 def _embed(w, nodes, x, out):
@@ -180,6 +182,12 @@ class _Facts:
         self.seed = np.full(len(elig), -1, dtype=np.int64)   # BVH: the previous closest triangle
         self.nstart = np.zeros((len(elig), 3))    # damping: the normal at the step's start
         self.nvalid = np.zeros(len(elig), dtype=bool)
+        # winding-number signs (surfaces with ``winding_sign``): valid at a point closer to
+        # sgn_p than sgn_r minus how far the surface moved since (sgn_moved)
+        self.sgn = np.ones(len(elig))
+        self.sgn_p = np.zeros((len(elig), 3))
+        self.sgn_r = np.full(len(elig), -1.0)
+        self.sgn_moved = np.zeros(len(elig))
         self.known = False                        # bounds set (`ContactTerm._first_bounds`)
         self.dv = np.empty(len(elig))             # each vertex's offset for the step, m
         self.ramped = np.zeros(0, dtype=np.int64)  # indices into elig of vertices that start inside
@@ -362,6 +370,8 @@ class ContactTerm:
             g = np.ascontiguousarray(g, dtype=np.float64)
         else:
             phi, g = q(PQ, R, SQ)
+            if hasattr(col, "winding_sign"):
+                self._winding_signs(col, f, J, PQ, phi, g)
         nu = _record(J, PQ, phi, SQ, f.lip, R, f.bound, f.ref_p, f.seed, f.UNK)
         if nu:
             unk = f.UNK[:nu]
@@ -370,6 +380,30 @@ class ContactTerm:
             g[unk] = gu
             f.bound[J[unk]] = pu
         return phi, g
+
+    @staticmethod
+    def _winding_signs(col, f, J, PQ, phi, g) -> None:
+        """Correct the pseudonormal signs of a surface's answers (phi (q,) m, g (q,3) at PQ (q,3)
+        m for the vertices elig[J]) to its winding-number signs. Off the surface the sign can
+        only change by crossing it, and none of it is nearer a point than its distance |phi|, so
+        a vertex's sign holds while it stays within |phi| of where it was taken (less what the
+        surface has moved since): a winding number is computed only when a vertex leaves that
+        ball, a few per Newton iteration once contact has formed."""
+        hit = np.flatnonzero(np.isfinite(phi))
+        if not len(hit):
+            return
+        j = J[hit]
+        d = np.sqrt(np.einsum("ij,ij->i", PQ[hit] - f.sgn_p[j], PQ[hit] - f.sgn_p[j]))
+        need = hit[~(d + (col.moved_total - f.sgn_moved[j]) < f.sgn_r[j])]
+        if len(need):
+            jn = J[need]
+            f.sgn[jn] = col.winding_sign(np.ascontiguousarray(PQ[need]))
+            f.sgn_p[jn] = PQ[need]
+            f.sgn_r[jn] = np.abs(phi[need])
+            f.sgn_moved[jn] = col.moved_total
+        ph, gh = phi[hit], g[hit]
+        flip_to_winding(ph, gh, f.sgn[j])
+        phi[hit], g[hit] = ph, gh
 
     def _inside(self, x):
         """Per collider with vertices inside the hull at x (n,3) m: (collider index, indices A
