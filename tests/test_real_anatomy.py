@@ -265,3 +265,42 @@ def test_check_mm_file_without_units_asks_for_mm(cli):
     L = float(np.ptp(V, axis=0).max())                  # mm in the file, so metres as read
     assert L == pytest.approx(346, abs=0.5)
     assert r.err.strip() == f"muscle check: {src}: {L:.3g} m long: did you mean --units mm?"
+
+
+def obj_vertices(path: Path) -> np.ndarray:
+    """(n,3) float64: the ``v`` lines of an OBJ, parsed here."""
+    rows = [ln.split()[1:4] for ln in path.read_text().splitlines() if ln.startswith("v ")]
+    return np.asarray(rows, dtype=np.float64)
+
+
+@pytest.mark.slow
+def test_place_real_long_head_moves_about_as_far_as_its_manipulator_and_settles(cli, tmp_path):
+    """Issue #14's place bar on the raw long head (tetra at 2,000 tets, tendons by geometry): its
+    origin moved 5 mm up (place_long.json) against the humerus and the radius, which its scan
+    mesh overlaps, run until at rest: the render mesh moves on average at most 1.5x the move
+    (it moved 18.7 mm before the contact ramp), the report and console say settled, and no
+    vertex ends deeper in a bone than the offset + 0.5 mm allows outside it.
+
+    Measured (2026-12-21): mean render displacement 5.04 mm, settled at 2.3 s, max penetration
+    0.05 mm (the radius), 3 of 230 steps unconverged (reported); 51 s with the tetra."""
+    cage = tmp_path / "long.vtu"
+    r = cli("tetra", BP3D / "FMA37686.stl", "-o", cage, "--units", "mm", "--target-tets", 2000, "--tendon", "auto")
+    assert r.code == 0, r.err
+    cons = json.loads((BP3D / "place_long.json").read_text())
+    move = max(float(np.linalg.norm(k["translate"])) for c in cons["constraints"] for k in c.get("keys", []))
+    assert move == pytest.approx(5.0)                   # mm: the file's unit
+    out, obj, rep = tmp_path / "placed.vtu", tmp_path / "placed.obj", tmp_path / "place.json"
+    r = cli("place", cage, "--constraints", BP3D / "place_long.json", "--bone", BP3D / "FMA23130.stl",
+            "--bone", BP3D / "FMA23464.stl", "--material", "fixed_corotated", "--settle", "auto",
+            "--damping-mass", 5, "--tol", 1e-3, "-o", out, "--render-out", obj, "--report", rep)
+    assert r.code == 0, r.err
+    d = json.loads(rep.read_text())
+    assert d["settled"] is True and "not settled" not in r.out + r.err
+    before = obj_vertices(tmp_path / "long.render.obj")   # the artist's mesh, as embedded
+    after = obj_vertices(obj)
+    assert before.shape == after.shape and len(before) == d["scene"]["render_vertices"]
+    mean = float(np.linalg.norm(after - before, axis=1).mean())
+    # 1.5x the move is the issue's bar; below 0.3x would mean the origin's move did not carry
+    assert 0.3 * move < mean < 1.5 * move, mean
+    offset_mm = d["options"]["collision_offset_m"] / MM
+    assert max(d["max_penetration_m"].values()) / MM < offset_mm + 0.5
