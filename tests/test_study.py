@@ -86,7 +86,7 @@ def test_dt_sweep_converges_at_first_order_and_writes_outputs(cli, bar, tmp_path
     assert len(np.unique(im.reshape(-1, 3), axis=0)) > 50
     red = (im[..., 0] > 150) & (im[..., 1] < 90) & (im[..., 2] < 90)
     assert red.sum() > 200
-    assert sorted(p.name for p in out.iterdir()) == ["study.csv", "study.json", "study.png"]
+    assert sorted(p.name for p in out.iterdir()) == [".muscle-study.json", "study.csv", "study.json", "study.png"]
 
 
 def test_pareto_front_on_a_constructed_table():

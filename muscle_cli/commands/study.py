@@ -79,7 +79,7 @@ def command(scene, sweeps, reference, repeats, time_measure, output, surface, te
     plan = plan_study(sc, sweeps, reference, repeats=repeats, time_measure=time_measure, surface=surface,
                       tetra_args=tetra_args, quiet_runs=not loud)
     inputs = sc.files() + ([surface] if surface else []) + ([spec_path] if spec_path else [])
-    outdir = OutputDir(output, overwrite=overwrite, inputs=inputs)
+    outdir = OutputDir(output, overwrite=overwrite, inputs=inputs, command="study")
     rep = Report("study", (sc.given("units") or [["m"]])[-1][0])
     for i, f in enumerate(dict.fromkeys(inputs)):
         rep.input(f"scene:{i}", f)

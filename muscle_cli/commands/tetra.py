@@ -197,7 +197,9 @@ def command(surface, output, target_tets, max_volume, min_dihedral, radius_edge,
         target_tets = DEFAULT_TARGET
     sel_o = parse_selector(origin, "--origin") if origin else None
     sel_i = parse_selector(insertion, "--insertion") if insertion else None
-    inputs = [surface] + ([Path(render_path)] if render_path else [])
+    from muscle_cli.io.constraints import selector_files
+
+    inputs = [surface] + ([Path(render_path)] if render_path else []) + selector_files(sel_o) + selector_files(sel_i)
     outs = Outputs(overwrite=overwrite, inputs=inputs)
     vtu = outs.add(output, "--output")
     side = outs.add(render_sidecar(vtu), "--output (render sidecar)")

@@ -34,7 +34,9 @@ the surface normal), both muscles moving in one solve.
 from __future__ import annotations
 
 import bisect
+import json
 import math
+import os
 
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -132,18 +134,18 @@ class ConstraintSet:
     def files(self) -> list[Path]:
         """Every mesh file the constraints refer to (for hashing and checks)."""
         out: list[Path] = []
-
-        def walk(s: Selector):
-            if s.mesh is not None:
-                out.append(s.mesh)
-            for ch in s.children:
-                walk(ch)
-
         for c in self.constraints:
-            walk(c.select)
+            out += selector_files(c.select)
             if c.surface is not None:
                 out.append(c.surface)
         return sorted(set(out))
+
+
+def selector_files(s: Selector | None) -> list[Path]:
+    """The mesh files a selector reads (its "near" meshes, also inside all/any)."""
+    if s is None:
+        return []
+    return ([s.mesh] if s.mesh is not None else []) + [f for ch in s.children for f in selector_files(ch)]
 
 
 def euler_xyz_to_quat(deg: np.ndarray) -> np.ndarray:
@@ -354,3 +356,27 @@ def parse_constraints(data, path: str | Path) -> ConstraintSet:
 def read_constraints(path: str | Path) -> ConstraintSet:
     """Read and validate a constraints JSON file."""
     return parse_constraints(load_json(path), path)
+
+
+def json_referenced_files(path: str | Path) -> list[str]:
+    """Mesh paths a constraints JSON refers to ("near": {"mesh": ...}, "surface"), relative to the
+    JSON's folder as the constraints reader resolves them; [] for anything unreadable."""
+    try:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, ValueError, RecursionError):
+        return []  # the constraints reader reports what is wrong with it
+    found: list[str] = []
+
+    def walk(v, parent_key=None):
+        if isinstance(v, dict):
+            for k, x in v.items():
+                if isinstance(x, str) and ((k == "mesh" and parent_key == "near") or k == "surface"):
+                    found.append(x)
+                walk(x, k)
+        elif isinstance(v, list):
+            for x in v:
+                walk(x, parent_key)
+
+    walk(data)
+    base = Path(path).parent
+    return [str(Path(m) if os.path.isabs(m) else base / m) for m in found]

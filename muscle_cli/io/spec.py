@@ -66,6 +66,7 @@ import click
 import yaml
 
 from muscle_cli.errors import InputError
+from muscle_cli.io.constraints import json_referenced_files  # noqa: F401  (re-exported for the runner)
 
 SPEC_VERSIONS = (1,)
 TOP_KEYS = ("version", "vars", "steps", "cache", "description", "index")
@@ -783,30 +784,6 @@ def _inputs(st: Step, info: CommandInfo):
             seen.add((k, norm(pth)))
             out.append((k, pth, must))
     return out
-
-
-def json_referenced_files(path: str | Path) -> list[str]:
-    """Mesh paths a constraints JSON refers to ("near": {"mesh": ...}, "surface"), relative to the
-    JSON's folder as the constraints reader resolves them; [] for anything unreadable."""
-    try:
-        data = json.loads(Path(path).read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return []
-    found: list[str] = []
-
-    def walk(v, parent_key=None):
-        if isinstance(v, dict):
-            for k, x in v.items():
-                if isinstance(x, str) and ((k == "mesh" and parent_key == "near") or k == "surface"):
-                    found.append(x)
-                walk(x, k)
-        elif isinstance(v, list):
-            for x in v:
-                walk(x, parent_key)
-
-    walk(data)
-    base = Path(path).parent
-    return [str(Path(m) if os.path.isabs(m) else base / m) for m in found]
 
 
 def _order(ctx: _Ctx, steps: list[Step]) -> list[int]:
