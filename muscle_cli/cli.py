@@ -58,12 +58,78 @@ def cli() -> None:
     """
 
 
+PARENT_ENV = "MUSCLE_CLI_PARENT_PID"  # set by muscle run for its steps: die with the runner
+
+
+def _die_with_parent() -> None:
+    """A step of `muscle run` (``MUSCLE_CLI_PARENT_PID`` set) gets SIGKILL when the runner dies
+    (Linux prctl PR_SET_DEATHSIG), so a ``kill -9`` of the runner does not leave it writing
+    outputs later; if the runner is already gone, exit now. Done here rather than in a Popen
+    preexec_fn, which is unsafe in the runner's threads. The variable is removed, so the step's
+    own subprocesses are not tied to the wrong parent."""
+    import os
+
+    want = os.environ.pop(PARENT_ENV, "")
+    if not want.isdigit() or not sys.platform.startswith("linux"):
+        return
+    import ctypes
+    import signal
+
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL), 0, 0, 0)   # PR_SET_DEATHSIG
+    except (OSError, AttributeError):
+        return
+    if os.getppid() != int(want):          # the runner died before the prctl: nobody to write for
+        os.kill(os.getpid(), signal.SIGKILL)
+
+
+def _on_signal(signum, frame):
+    import signal
+
+    signal.signal(signum, signal.SIG_IGN)  # one is enough: let the cleanup run
+    from muscle_cli.errors import Terminated
+
+    raise Terminated(signum)
+
+
+def _install_signal_handlers() -> dict:
+    """SIGTERM and SIGHUP unwind like Ctrl-C (temps are removed on the way out). Returns the
+    previous handlers, which `main` puts back (it also runs inside tests)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    old = {}
+    for s in (signal.SIGTERM, signal.SIGHUP):
+        if signal.getsignal(s) in (signal.SIG_DFL, None):
+            old[s] = signal.signal(s, _on_signal)
+    return old
+
+
+def _interrupted(prog: str, e: KeyboardInterrupt) -> None:
+    """Exit after Ctrl-C (130) or SIGTERM/SIGHUP (128 + the signal), the temps already removed."""
+    import signal
+
+    from muscle_cli.errors import Terminated
+
+    if isinstance(e, Terminated):
+        click.echo(f"{prog}: terminated by {signal.Signals(e.signum).name}; temporary files removed", err=True)
+        sys.exit(128 + e.signum)
+    click.echo(f"{prog}: interrupted; temporary files removed", err=True)
+    sys.exit(130)
+
+
 def main(argv: list[str] | None = None) -> None:
+    import signal
+
     from muscle_cli.errors import MuscleError
 
     args = sys.argv[1:] if argv is None else argv
     sub = next((a for a in args if not a.startswith("-")), "")
     prog = f"muscle {sub}".strip()
+    _die_with_parent()
+    old = _install_signal_handlers()
     try:
         rv = cli.main(args=args, prog_name="muscle", standalone_mode=False)
     except MuscleError as e:
@@ -71,21 +137,26 @@ def main(argv: list[str] | None = None) -> None:
         sys.exit(e.exit_code)
     except click.exceptions.Exit as e:
         sys.exit(e.exit_code)
-    except click.Abort:
+    except click.Abort as e:
+        cause = e.__cause__ or e.__context__       # click turns Ctrl-C (and our SIGTERM) into Abort
+        if isinstance(cause, KeyboardInterrupt):
+            _interrupted(prog, cause)
         click.echo(f"{prog}: aborted", err=True)
         sys.exit(1)
     except click.ClickException as e:
         e.show()
         sys.exit(e.exit_code)
-    except KeyboardInterrupt:
-        click.echo(f"{prog}: interrupted", err=True)
-        sys.exit(130)
+    except KeyboardInterrupt as e:
+        _interrupted(prog, e)
     except Exception as e:  # a bug: say so in one line, show the traceback only with -v
         if "-v" in args or "--verbose" in args:
             raise
         click.echo(f"{prog}: internal error: {type(e).__name__}: {' '.join(str(e).split())} (rerun with -v for the traceback)",
                    err=True)
         sys.exit(1)
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
     sys.exit(rv if isinstance(rv, int) else 0)
 
 
