@@ -10,6 +10,7 @@ solver `muscle_cli.fem.integrate`, the frame files `muscle_cli.io.frames`.
 from __future__ import annotations
 
 import math
+import re
 import time
 from pathlib import Path
 
@@ -140,7 +141,7 @@ def command(cages, cage_names, constraints_path, activations, output, materials,
           --activation biceps=activation.json --activation brachialis=0.5 \\
           --bone humerus.obj --bone forearm.obj -o sim --usd sim.usdc --preview sheet.png
     """
-    from muscle_cli.io.atomic import OutputDir, check_output_path
+    from muscle_cli.io.atomic import OutputDir, Outputs
     from muscle_cli.io.constraints import read_constraints
     from muscle_cli.io.meshes import read_cage_file, read_surface
     from muscle_cli.io.report import Report
@@ -160,6 +161,8 @@ def command(cages, cage_names, constraints_path, activations, output, materials,
         raise InputError(f"--newton {newton}: expected at least 1")
     if cage_names and len(cage_names) != len(cages):
         raise InputError(f"--name given {len(cage_names)} times for {len(cages)} cages; expected one name per cage, in order")
+    for n in cage_names:
+        _check_name(n)
     names = list(cage_names) if cage_names else [Path(c).stem for c in cages]
     if len(set(names)) != len(names):
         dup = next(n for n in names if names.count(n) > 1)
@@ -173,11 +176,12 @@ def command(cages, cage_names, constraints_path, activations, output, materials,
              [a.source for a in act.values() if a.source and not a.source.startswith("constant")]
     if cs is not None:
         inputs += [str(p) for p in cs.files()]
-    outdir = OutputDir(output, overwrite=overwrite, inputs=inputs)
+    outdir = OutputDir(output, overwrite=overwrite, inputs=inputs, command="simulate")
+    ext = Outputs(overwrite=overwrite, inputs=inputs)   # the files given outside the folder
     extra = {}
     for opt, p in (("--report", report_path), ("--preview", preview_path), ("--plot", plot_path), ("--usd", usd_path)):
         if p is not None and outdir.inside(p) is None:
-            check_output_path(p, overwrite=overwrite, inputs=inputs, option=opt)
+            ext.add(p, option=opt)
         extra[opt] = p
     if usd_path is not None and Path(usd_path).suffix.lower() not in (".usd", ".usdc", ".usda"):
         raise InputError(f"--usd {usd_path}: expected a .usdc, .usda or .usd file")
@@ -381,18 +385,9 @@ def command(cages, cage_names, constraints_path, activations, output, materials,
             if rel is not None:
                 write(outdir.file(rel))
             else:
-                from muscle_cli.io.atomic import _temp_next_to
+                ext.write(Path(p), write)
 
-                tmp = _temp_next_to(Path(p))
-                try:
-                    write(tmp)
-                except BaseException:
-                    tmp.unlink(missing_ok=True)
-                    raise
-                pending.append((tmp, Path(p)))
-
-        pending: list = []
-        try:
+        with ext:
             if usd_path is not None:
                 from muscle_cli.io.frames import write_usd
 
@@ -476,14 +471,7 @@ def command(cages, cage_names, constraints_path, activations, output, materials,
             if report_path is not None:
                 atomic("--report", lambda p: p.write_text(text))
             outdir.commit()
-            from muscle_cli.io.atomic import _publish
-
-            for tmp, final in pending:
-                _publish(tmp, final)
-        except BaseException:
-            for tmp, _ in pending:
-                tmp.unlink(missing_ok=True)
-            raise
+            ext.commit()
     vc = ", ".join(f"{n} {100 * v:+.2f} %" for n, v in rep["volume_change"].items())
     pen_s = "; ".join(f"{m}: " + ", ".join(f"{c} {d * 1e3:.2f} mm" for c, d in cols.items()) for m, cols in pen.items())
     click.echo(f"{output}: {steps} steps, {len(snapshots)} frames in {run_s:.2f} s ({significant(steps / max(run_s, 1e-9))} steps/s); "
@@ -491,6 +479,17 @@ def command(cages, cage_names, constraints_path, activations, output, materials,
                f"penetration {pen_s or 'no colliders'}; "
                f"{'all steps converged' if not unconverged else f'{len(unconverged)} steps did not converge'}")
     warn_outcome(log, unconverged, steps, rep["inverted_tets"])
+
+
+NAME_RE = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9_.-]*")
+
+
+def _check_name(name: str) -> None:
+    """A muscle name is a file name inside the output folder (NAME.pvd, NAME/NAME.####.vtu): a
+    plain identifier, never a path."""
+    if not NAME_RE.fullmatch(name):
+        raise InputError(f"--name {name!r}: expected a plain name (letters, digits, _, - and ., not starting with .), "
+                         "not a path: it names NAME.pvd and the NAME/ frames folder inside the output folder")
 
 
 def _sheet_frames(n: int, k: int = 6) -> list[int]:
