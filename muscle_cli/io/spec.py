@@ -566,6 +566,7 @@ def load_spec(path: str | Path, overrides: tuple[str, ...] | list[str] = (), *, 
             v = _substitute(st.raw[k], var_only(st, k), k)
             if not isinstance(v, str) or not v:
                 raise ctx.fail(ctx.at(st, k), f"key '{k}': expected a file path, got {_kind(v)} {v!r}", st)
+            _check_output_kind(ctx, st, k, v, info)
             st.outputs[k] = v
             if k == "stdout":
                 st.stdout = v
@@ -650,10 +651,44 @@ def load_spec(path: str | Path, overrides: tuple[str, ...] | list[str] = (), *, 
         ix = _substitute(data["index"], lambda r, w: _lookup_var(ctx, None, "index", r, vars_), "index")
         if not isinstance(ix, str) or not ix.lower().endswith((".html", ".htm")):
             raise ctx.fail(data.key_lines["index"], f"index: expected the path of an .html page, got {ix!r}")
-        if any(norm(ix) == norm(v) for st in steps for v in st.outputs.values()):
-            raise ctx.fail(data.key_lines["index"], f"index: {ix} is also a step's output")
         index = Path(ix)
+    for key, f in (("cache", cache), ("index", index)):
+        if f is not None:
+            _check_runner_file(ctx, data.key_lines.get(key), key, f, steps, p)
     return Spec(p, version, vars_, steps, order, cache, desc, index)
+
+
+def _check_output_kind(ctx: _Ctx, st: Step, key: str, path: str, info: CommandInfo) -> None:
+    """A step's output may not be a device, FIFO or socket (or a symlink to one): exit 2 now, not
+    when the step runs."""
+    from muscle_cli.io.atomic import check_kind
+
+    pi = info.params.get(key)
+    folder = pi is not None and isinstance(pi.param.type, click.Path) and not pi.param.type.file_okay
+    try:
+        check_kind(path, f"key '{key}':", folder=folder)
+    except InputError as e:
+        raise ctx.fail(ctx.at(st, key), e.message, st) from None
+
+
+def _check_runner_file(ctx: _Ctx, line: int | None, key: str, path: Path, steps: list[Step], spec: Path) -> None:
+    """The runner's own files (``cache``, ``index``) are written over: neither may be an input of a
+    step (also through a symlink, or a mesh a constraints JSON names), the spec, a step's output, a
+    device, FIFO or socket."""
+    from muscle_cli.io.atomic import check_output_path
+
+    for st in steps:
+        for k, v in st.outputs.items():
+            if norm(v) == norm(str(path)):
+                raise ctx.fail(line, f"{key}: {path} is also the output of {st.label} (key '{k}'); expected a file "
+                               "of its own")
+    inputs = [spec] + [q for st in steps for _, q in st.inputs]
+    try:
+        check_output_path(path, overwrite=True, inputs=inputs, option=f"{key}:")
+    except InputError as e:
+        who = next((st for st in steps for _, q in st.inputs if norm(q) == norm(str(path))), None)
+        read = f" (read by {who.label})" if who is not None else ""
+        raise ctx.fail(line, e.message + read) from None
 
 
 def _lookup_var(ctx: _Ctx, st: Step | None, key: str, ref: str, vars_: dict) -> Any:
