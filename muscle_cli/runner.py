@@ -10,13 +10,18 @@ the numba cache load per step, well under a second against steps that take secon
 
 Cache: a manifest JSON (``.muscle-run-SPEC.json`` in the deepest folder holding every output,
 or the spec's ``cache:``) records per step the hash of what determines its outputs and the
-SHA-256 of each output written. The key hashes the command line (less ``--overwrite``), the
+SHA-256 of each output the step's process published (it logs them, `muscle_cli.io.atomic`), never
+of what happens to be on disk afterwards; records are merged into the manifest under an flock. The key hashes the command line (less ``--overwrite``), the
 stdout target, the SHA-256 of every input file (path arguments and options, text values naming
 a file, a cage's render sidecar, the meshes a constraints JSON refers to) and the code version
 (muscle_cli's version, a hash of its source files, and the versions of the numerical
 libraries). A step is skipped when its key is unchanged and its recorded outputs are on disk
 unchanged; otherwise it runs. Outputs are bitwise reproducible, so a step downstream of one that
 re-ran with the same result is skipped too.
+
+A step dies with the runner: it stays in the runner's process group and gets SIGKILL when the
+runner dies (``MUSCLE_CLI_PARENT_PID``, see `muscle_cli.cli`); SIGTERM or Ctrl-C of the runner is
+passed on to the running steps, which remove their temps.
 
 The runner passes ``--overwrite`` to every step for the files it wrote itself; a declared output
 that exists but is not in the manifest (a file it did not write) is refused before anything runs
@@ -25,12 +30,14 @@ unless ``muscle run --overwrite``.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import json
 import os
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
@@ -41,6 +48,7 @@ from typing import Any
 from muscle_cli import __version__
 from muscle_cli.errors import InputError, MuscleError
 from muscle_cli.fmt import significant
+from muscle_cli.io.atomic import PUBLISH_LOG_ENV, sha256_path
 from muscle_cli.io.spec import Spec, Step, json_referenced_files, norm
 
 # Libraries whose version can change a step's numbers (TetGen's meshes, the solvers' round-off).
@@ -57,20 +65,6 @@ class StepFailed(MuscleError):
     def __init__(self, message: str, exit_code: int):
         super().__init__(message)
         self.exit_code = exit_code
-
-
-def sha256_path(path: str | Path) -> str:
-    """SHA-256 of a file, or of a folder's files (relative names and contents, sorted)."""
-    p = Path(path)
-    h = hashlib.sha256()
-    if p.is_dir():
-        for f in sorted(q for q in p.rglob("*") if q.is_file()):
-            h.update(str(f.relative_to(p)).encode() + b"\0" + sha256_path(f).encode())
-        return "dir:" + h.hexdigest()
-    with open(p, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 @functools.lru_cache(maxsize=None)
@@ -135,6 +129,7 @@ class Result:
     error: str = ""               # the step's error line, or why it did not run
     stdout: str = ""
     stderr: str = ""
+    published: dict = field(default_factory=dict)   # normalised path -> SHA-256 of what the step published
 
 
 class Manifest:
@@ -159,13 +154,41 @@ class Manifest:
         return self.data["steps"].get(sid)
 
     def record(self, st: Step, key: str, outputs: dict[str, str], res: Result) -> None:
-        self.data["steps"][st.sid] = {"key": key, "command": st.run, "outputs": outputs, "figures": res.figures,
-                                      "summary": res.summary, "time_s": round(res.time_s, 3)}
-        for p in outputs:
-            if norm(p) not in self._owned:
-                self._owned.add(norm(p))
-                self.data["written"].append(p)
-        self.save()
+        """Record one step (its key and the SHA-256 of what it published) into the manifest as it
+        is on disk now, under an exclusive lock, so two runners sharing a cache keep each other's
+        records."""
+        with self._locked():
+            if self.path is not None and self.path.is_file():
+                disk = Manifest(self.path)
+                disk._owned |= self._owned
+                disk.data["written"] += [p for p in self.data["written"] if norm(p) not in
+                                         {norm(q) for q in disk.data["written"]}]
+                self.data, self._owned = disk.data, disk._owned
+            self.data["steps"][st.sid] = {"key": key, "command": st.run, "outputs": outputs, "figures": res.figures,
+                                          "summary": res.summary, "time_s": round(res.time_s, 3)}
+            for p in outputs:
+                if norm(p) not in self._owned:
+                    self._owned.add(norm(p))
+                    self.data["written"].append(p)
+            self.save()
+
+    @contextlib.contextmanager
+    def _locked(self):
+        """flock on the cache's folder (the manifest itself is replaced by rename, so its inode is
+        no lock); nothing to lock without a cache."""
+        if self.path is None:
+            yield
+            return
+        import fcntl
+
+        folder = self.path.parent if str(self.path.parent) else Path(".")
+        folder.mkdir(parents=True, exist_ok=True)
+        fd = os.open(folder, os.O_RDONLY)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX)
+            yield
+        finally:
+            os.close(fd)
 
     def save(self) -> None:
         if self.path is None:
@@ -174,6 +197,23 @@ class Manifest:
 
         text = json.dumps(self.data, indent=1, sort_keys=True) + "\n"
         atomic_write(self.path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
+
+
+def published(log: str) -> dict[str, str]:
+    """{normalised path: SHA-256} of the outputs a step published, from its publish log (the last
+    publication of a path wins)."""
+    out: dict[str, str] = {}
+    try:
+        lines = Path(log).read_text(encoding="utf-8").splitlines()
+    except OSError:
+        return out
+    for ln in lines:
+        try:
+            d = json.loads(ln)
+            out[norm(d["path"])] = d["sha256"]
+        except (ValueError, KeyError, TypeError):
+            continue
+    return out
 
 
 def input_hashes(st: Step) -> dict[str, str]:
@@ -236,9 +276,37 @@ class Runner:
 
     # -- one step ---------------------------------------------------------------------------
     def _execute(self, st: Step, progress, task) -> Result:
+        from muscle_cli.cli import PARENT_ENV
+
         t0 = time.perf_counter()
-        env = dict(os.environ)
+        fd, log = tempfile.mkstemp(prefix="muscle-run-published-", suffix=".jsonl")
+        os.close(fd)
+        # the step dies with the runner (PARENT_ENV: see muscle_cli.cli) and, being started
+        # without a new session, stays in the runner's process group; it logs what it publishes
+        env = dict(os.environ, **{PARENT_ENV: str(os.getpid()), PUBLISH_LOG_ENV: log})
         cmd = [sys.executable, "-m", "muscle_cli", *st.argv]
+        try:
+            code, stdout, err_lines = self._wait(st, cmd, env, progress, task)
+            pub = published(log)
+        finally:
+            os.unlink(log)
+        dt = time.perf_counter() - t0
+        stderr = "".join(err_lines)
+        if code == 0 and st.stdout:
+            from muscle_cli.io.atomic import atomic_write
+
+            atomic_write(st.stdout, lambda tmp: tmp.write_text(stdout, encoding="utf-8"))
+            pub[norm(st.stdout)] = sha256_path(st.stdout)
+        last = [ln for ln in stdout.splitlines() if ln.strip()]
+        res = Result(st, "ran" if code == 0 else "failed", dt, code, stdout=stdout, stderr=stderr,
+                     summary=last[-1].strip() if last and not st.stdout else "", published=pub)
+        if code != 0:
+            errs = [ln.strip() for ln in err_lines if ln.strip()]
+            res.error = errs[-1] if errs else f"exited with code {code}"
+        return res
+
+    def _wait(self, st: Step, cmd: list[str], env: dict, progress, task) -> tuple[int, str, list[str]]:
+        """Run one step's process to its end: (exit code, stdout, stderr lines)."""
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL,
                                 text=True, errors="replace", env=env)
         with self._lock:
@@ -255,20 +323,7 @@ class Runner:
         reader.join()
         with self._lock:
             self._procs.discard(proc)
-        stdout, stderr = "".join(out), "".join(err_lines)
-        dt = time.perf_counter() - t0
-        code = proc.returncode
-        if code == 0 and st.stdout:
-            from muscle_cli.io.atomic import atomic_write
-
-            atomic_write(st.stdout, lambda tmp: tmp.write_text(stdout, encoding="utf-8"))
-        last = [ln for ln in stdout.splitlines() if ln.strip()]
-        res = Result(st, "ran" if code == 0 else "failed", dt, code, stdout=stdout, stderr=stderr,
-                     summary=last[-1].strip() if last and not st.stdout else "")
-        if code != 0:
-            errs = [ln.strip() for ln in err_lines if ln.strip()]
-            res.error = errs[-1] if errs else f"exited with code {code}"
-        return res
+        return proc.returncode, "".join(out), err_lines
 
     def _cached(self, st: Step, key: str) -> dict | None:
         rec = self.manifest.get(st.sid)
@@ -293,60 +348,54 @@ class Runner:
         tasks: dict[int, Any] = {}
         stop = False
         progress = self._progress()
-        try:
-            with ThreadPoolExecutor(max_workers=self.jobs) as pool, (progress or _Null()):
-                while True:
-                    moved = True
-                    while moved:
-                        moved = False
-                        for i in list(pending):
-                            st = self.spec.step(i)
-                            bad = [d for d in st.deps if d in results and results[d].status in ("failed", "not run")]
-                            if bad:
-                                up = self.spec.step(bad[0])
-                                results[i] = Result(st, "not run", error=f"needs {up.label}, which "
-                                                    f"{'failed' if results[bad[0]].status == 'failed' else 'did not run'}")
-                                self._say(f"{self._pos(st)}: not run ({results[i].error})")
-                                pending.remove(i)
-                                moved = True
-                                continue
-                            if stop or any(d not in results for d in st.deps):
-                                continue
-                            if i not in keys:
-                                keys[i] = step_key(st, input_hashes(st))
-                            rec = self._cached(st, keys[i])
-                            if rec is not None:
-                                results[i] = Result(st, "skipped", 0.0, 0, figures=rec.get("figures", {}),
-                                                    summary=rec.get("summary", ""))
-                                self._say(f"{self._pos(st)}: skipped (unchanged)")
-                                pending.remove(i)
-                                moved = True
-                                continue
-                            if len(running) < self.jobs:
-                                if self.verbose > 0:
-                                    self._say(f"{self._pos(st)}: {st.shell()}", style="dim")
-                                task = progress.add_task(st.label, total=None) if progress else None
-                                tasks[i] = task
-                                running[pool.submit(self._execute, st, progress, task)] = st
-                                pending.remove(i)
-                                moved = True
-                    if not running:
-                        break
-                    done, _ = wait(list(running), return_when=FIRST_COMPLETED)
-                    for fut in done:
-                        st = running.pop(fut)
-                        if progress is not None:
-                            progress.remove_task(tasks[st.index])
-                        res = fut.result()
-                        results[st.index] = res
-                        self._finished(res, keys[st.index])
-                        if res.status == "failed" and not self.keep_going:
-                            stop = True
-        except KeyboardInterrupt:
-            with self._lock:
-                for p in self._procs:
-                    p.terminate()
-            raise
+        with ThreadPoolExecutor(max_workers=self.jobs) as pool, (progress or _Null()), self._stop_steps_on_interrupt():
+            while True:
+                moved = True
+                while moved:
+                    moved = False
+                    for i in list(pending):
+                        st = self.spec.step(i)
+                        bad = [d for d in st.deps if d in results and results[d].status in ("failed", "not run")]
+                        if bad:
+                            up = self.spec.step(bad[0])
+                            results[i] = Result(st, "not run", error=f"needs {up.label}, which "
+                                                f"{'failed' if results[bad[0]].status == 'failed' else 'did not run'}")
+                            self._say(f"{self._pos(st)}: not run ({results[i].error})")
+                            pending.remove(i)
+                            moved = True
+                            continue
+                        if stop or any(d not in results for d in st.deps):
+                            continue
+                        if i not in keys:
+                            keys[i] = step_key(st, input_hashes(st))
+                        rec = self._cached(st, keys[i])
+                        if rec is not None:
+                            results[i] = Result(st, "skipped", 0.0, 0, figures=rec.get("figures", {}),
+                                                summary=rec.get("summary", ""))
+                            self._say(f"{self._pos(st)}: skipped (unchanged)")
+                            pending.remove(i)
+                            moved = True
+                            continue
+                        if len(running) < self.jobs:
+                            if self.verbose > 0:
+                                self._say(f"{self._pos(st)}: {st.shell()}", style="dim")
+                            task = progress.add_task(st.label, total=None) if progress else None
+                            tasks[i] = task
+                            running[pool.submit(self._execute, st, progress, task)] = st
+                            pending.remove(i)
+                            moved = True
+                if not running:
+                    break
+                done, _ = wait(list(running), return_when=FIRST_COMPLETED)
+                for fut in done:
+                    st = running.pop(fut)
+                    if progress is not None:
+                        progress.remove_task(tasks[st.index])
+                    res = fut.result()
+                    results[st.index] = res
+                    self._finished(res, keys[st.index])
+                    if res.status == "failed" and not self.keep_going:
+                        stop = True
         for i in pending:
             st = self.spec.step(i)
             results[i] = Result(st, "not run", error="stopped after a failed step (use -k to keep going)")
@@ -354,12 +403,25 @@ class Runner:
         self.total_s = time.perf_counter() - t_start
         return [results[i] for i in self.spec.order]
 
+    @contextlib.contextmanager
+    def _stop_steps_on_interrupt(self):
+        """On Ctrl-C, SIGTERM or SIGHUP (`muscle_cli.errors.Terminated`), pass SIGTERM to the
+        running steps (they remove their temps and exit) before the pool waits for them."""
+        try:
+            yield
+        except KeyboardInterrupt:
+            with self._lock:
+                for p in self._procs:
+                    p.terminate()
+            raise
+
     def _finished(self, res: Result, key: str) -> None:
         st = res.step
         if res.status == "ran":
             if "report" in st.outputs and os.path.isfile(st.outputs["report"]):
                 res.figures = figures_of(st.outputs["report"])
-            outs = {p: sha256_path(p) for p in st.outputs.values() if os.path.exists(p)}
+            # only what this step's process published: a file on disk now may be another's
+            outs = {p: res.published[norm(p)] for p in st.outputs.values() if norm(p) in res.published}
             self.manifest.record(st, key, outs, res)
             self._say(f"{self._pos(st)}: ran in {res.time_s:.1f} s")
             if self.quiet <= 0:
