@@ -101,9 +101,10 @@ def _read_input(path: Path, units: str, repair: bool, strict: bool):
         raw = read_obj(path, units)
         V, T = raw.vertices, raw.triangles
     else:
-        import meshio
+        from muscle_cli.io.meshes import check_header, read_meshio
 
-        mm = meshio.read(path)
+        check_header(path, suf)
+        mm = read_meshio(path, SURFACE_FORMATS[suf])
         V = np.asarray(mm.points, dtype=np.float64)[:, :3] * units_scale(units)
         T = np.concatenate([c.data for c in mm.cells if c.type == "triangle"]).astype(np.int64)
     V2, T2 = repair_surface(V, T, str(path))

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from muscle_cli.errors import InputError
-from muscle_cli.io.obj import ObjMesh, read_obj, units_scale
+from muscle_cli.io.obj import ObjMesh, check_coordinates, read_obj, units_scale
 from muscle_cli.io.units import file_units, marker_fields, read_marker, warn_size
 
 RESERVED_POINT = {"rest"}
@@ -157,17 +157,14 @@ def read_cage(path: str | Path, units: str | None = None, *, with_render: bool =
     rest tets, or fields of the wrong shape. A cage whose tets are all negatively oriented
     (another mesher's convention) is reoriented.
     """
-    import meshio
+    from muscle_cli.io.meshes import read_meshio
 
     p = Path(path)
     if units is not None:
         units_scale(units)  # an unknown unit is an error before the file is read
     if not p.is_file():
         raise InputError(f"{p}: no such file")
-    try:
-        m = meshio.read(p)
-    except Exception as e:  # meshio raises many types; all mean "not a readable mesh"
-        raise InputError(f"{p}: cannot read as a tet mesh ({type(e).__name__}: {' '.join(str(e).split())[:200]})") from None
+    m = read_meshio(p, "tet mesh")
     marker = read_marker(m.field_data, p)
     units = file_units(p, marker, units, units_from)
     scale = units_scale(units)
@@ -180,9 +177,7 @@ def read_cage(path: str | Path, units: str | None = None, *, with_render: bool =
     pts = np.asarray(m.points, dtype=np.float64)
     if pts.shape[1] != 3:
         raise InputError(f"{p}: points have {pts.shape[1]} coordinates; expected 3")
-    bad = ~np.all(np.isfinite(pts), axis=1)
-    if bad.any():
-        raise InputError(f"{p}: point {int(np.flatnonzero(bad)[0])} has a non-finite coordinate; expected finite numbers")
+    check_coordinates(pts, p, "point")
     tets = np.concatenate([m.cells[i].data for i in blocks]).astype(np.int64)
     if tets.min() < 0 or tets.max() >= len(pts):
         raise InputError(f"{p}: a tet references node {int(tets.max())} but the mesh has {len(pts)} points")
@@ -197,8 +192,7 @@ def read_cage(path: str | Path, units: str | None = None, *, with_render: bool =
         rest = np.asarray(m.point_data["rest"], dtype=np.float64)
         if rest.shape != pts.shape:
             raise InputError(f"{p}: point data 'rest' has shape {rest.shape}; expected {pts.shape}")
-        if not np.all(np.isfinite(rest)):
-            raise InputError(f"{p}: point data 'rest' has non-finite values")
+        check_coordinates(rest, p, "point data 'rest' of point")
         rest = rest * scale
     fibre = cell_field("fibre")
     if fibre is not None:

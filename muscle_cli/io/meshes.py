@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from muscle_cli.errors import InputError
-from muscle_cli.io.obj import ObjMesh, read_obj, units_scale
+from muscle_cli.io.obj import ObjMesh, check_coordinates, read_obj, units_scale
 
 SURFACE_FORMATS = {".obj": "Wavefront OBJ", ".stl": "STL", ".ply": "PLY", ".off": "OFF"}
 CAGE_FORMATS = {".vtu": "VTK XML unstructured grid", ".vtk": "legacy VTK", ".msh": "Gmsh"}
@@ -26,6 +26,50 @@ def check_suffix(path: str | Path, formats: dict[str, str], what: str) -> str:
         known = ", ".join(f"{k} ({v})" for k, v in formats.items())
         raise InputError(f"{path}: unknown {what} file suffix {suf or '(none)'!r}; known: {known}")
     return suf
+
+
+def read_meshio(path: Path, what: str):
+    """``meshio.read(path)``, quietly: a file meshio cannot read is an `InputError` naming it and
+    ``what`` it was read as, whatever meshio does about it (it raises many exception types, and
+    for some formats prints to stderr and calls ``sys.exit``); meshio's prints and numpy's
+    warnings on garbage bytes never reach stderr."""
+    import contextlib
+    import io
+    import warnings
+
+    import meshio
+
+    said = io.StringIO()
+    try:
+        with warnings.catch_warnings(), np.errstate(all="ignore"), \
+                contextlib.redirect_stdout(said), contextlib.redirect_stderr(said):
+            warnings.simplefilter("ignore")
+            return meshio.read(path)
+    except (Exception, SystemExit) as e:
+        why = "meshio could not parse it" if isinstance(e, SystemExit) else " ".join(f"{type(e).__name__}: {e}".split())[:200]
+        raise InputError(f"{path}: cannot read as {what} ({why}); expected a valid {what} file") from None
+
+
+_HEADER_BYTES = 1 << 20  # PLY and OFF headers are a few lines; 1 MiB allows any comments
+
+
+def check_header(path: Path, suf: str) -> None:
+    """`InputError` unless a PLY or OFF file has a complete header in its first MiB: meshio's
+    readers skip blank lines until they find one, forever at the end of a truncated file."""
+    if suf not in (".ply", ".off"):
+        return
+    with open(path, "rb") as f:
+        head = f.read(_HEADER_BYTES)
+    lines = [ln.strip() for ln in head.splitlines()]
+    if suf == ".ply":
+        ok = lines[:1] == [b"ply"] and b"end_header" in lines
+        need = "a first line 'ply' and an 'end_header' line"
+    else:
+        body = [ln for ln in lines[1:] if ln and not ln.startswith(b"#")]
+        ok = bool(lines) and lines[0] == b"OFF" and bool(body)
+        need = "a first line 'OFF' and a line of counts after it"
+    if not ok:
+        raise InputError(f"{path}: truncated or not {'an' if suf == '.off' else 'a'} {SURFACE_FORMATS[suf]} file; expected {need}")
 
 
 def read_surface(path: str | Path, units: str | None = "m", *, closed: bool = True, what: str = "surface") -> ObjMesh:
@@ -44,16 +88,14 @@ def read_surface(path: str | Path, units: str | None = "m", *, closed: bool = Tr
     if suf == ".obj":
         mesh = read_obj(p, units)
     else:
-        import meshio
-
-        try:
-            m = meshio.read(p)
-        except Exception as e:
-            raise InputError(f"{p}: cannot read as {SURFACE_FORMATS[suf]} ({type(e).__name__}: {' '.join(str(e).split())[:200]})") from None
+        check_header(p, suf)
+        m = read_meshio(p, SURFACE_FORMATS[suf])
         tris = [c.data for c in m.cells if c.type == "triangle"]
         if len(m.points) == 0 or not tris:
             raise InputError(f"{p}: empty mesh (no {'points' if len(m.points) == 0 else 'triangles'})")
-        V = np.asarray(m.points, dtype=np.float64)[:, :3] * units_scale(units)
+        V = np.asarray(m.points, dtype=np.float64)[:, :3]
+        check_coordinates(V, p, "vertex", first=1)
+        V = V * units_scale(units)
         mesh = ObjMesh.from_triangles(V, np.concatenate(tris), units=units)
         mesh.path = p
     # before validating: an invalid surface (which tetra --repair may still mend) is warned about too

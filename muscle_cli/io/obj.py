@@ -33,6 +33,27 @@ def units_scale(units: str) -> float:
         raise InputError(f"--units {units}: unknown unit; expected one of {', '.join(UNITS)}") from None
 
 
+# The largest coordinate a mesh file may hold, in its own units (1 km in metres, 1 m in mm): far
+# beyond any body part (at most 10 m, see `muscle_cli.io.units`), and far below where squared
+# lengths, areas and volumes overflow float64 (1e308), so no arithmetic on a mesh that passes
+# overflows or warns.
+MAX_COORDINATE = 1e6
+
+
+def check_coordinates(points: np.ndarray, path: str | Path, what: str = "point", first: int = 0) -> None:
+    """`InputError` naming ``path`` and the first offending ``what`` (numbered from ``first``)
+    unless every coordinate of ``points`` (n, 3) float64, in the file's units, is finite and at
+    most `MAX_COORDINATE` in magnitude."""
+    with np.errstate(invalid="ignore"):
+        bad = ~np.all(np.abs(points) <= MAX_COORDINATE, axis=1)
+    if not bad.any():
+        return
+    i = int(np.flatnonzero(bad)[0])
+    kind = "a non-finite" if not np.all(np.isfinite(points[i])) else "too large a"
+    raise InputError(f"{path}: {what} {i + first} has {kind} coordinate ({', '.join(f'{c:g}' for c in points[i])}); "
+                     f"expected finite numbers of magnitude at most {MAX_COORDINATE:g} (in the file's units)")
+
+
 def _fmt(x: float) -> str:
     # Shortest text that reads back to the same float: lossless and reproducible.
     r = repr(float(x))
@@ -256,6 +277,9 @@ def read_obj(path: str | Path, units: str = "m") -> ObjMesh:
                 raise InputError(f"{p} line {no}: vertex coordinates are not numbers: {s!r}") from None
             if not all(math.isfinite(c) for c in xyz):
                 raise InputError(f"{p} line {no}: vertex {len(coords) + 1} has a non-finite coordinate ({s!r}); expected finite numbers")
+            if not all(abs(c) <= MAX_COORDINATE for c in xyz):
+                raise InputError(f"{p} line {no}: vertex {len(coords) + 1} has a coordinate of magnitude over "
+                                 f"{MAX_COORDINATE:g} ({s!r}); expected coordinates of a body part in the file's units")
             coords.append(xyz)
             v_text.append(line)
             v_extra.append("".join(" " + t for t in parts[4:]))

@@ -1,0 +1,113 @@
+"""Bad input found by trying the CLI as a new user would (issue 15, defects 9-17): every case exits 2
+(1 for a failure while computing) with one line on stderr naming the file or option and what was
+expected: no traceback, no "internal error", no numpy warning."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import ROOT, run_subprocess
+
+TRI = "v 0 0 0\nv 0.1 0 0\nv 0 0.1 0\nv 0 0 0.1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n"  # closed tetrahedron
+
+
+def one_line(r, prog: str = "check") -> str:
+    """The single stderr line of a refused command, checked to be the project's error line."""
+    lines = r.err.strip().splitlines()
+    assert len(lines) == 1, r.err
+    assert lines[0].startswith(f"muscle {prog}: error: "), lines[0]
+    assert "internal error" not in lines[0] and "Warning" not in lines[0]
+    return lines[0]
+
+
+# --- 9: unreadable mesh files --------------------------------------------------------------
+RANDOM = bytes(np.random.default_rng(0).integers(0, 256, 300, dtype=np.uint8))
+UNREADABLE = [
+    ("empty.vtu", b""),
+    ("garbage.vtu", RANDOM),
+    ("malformed.vtu", b'<?xml version="1.0"?>\n<VTKFile type="UnstructuredGrid"><UnstructuredGrid><Piece'),
+    ("empty.ply", b""),
+    ("garbage.ply", RANDOM),
+    ("garbage.stl", RANDOM),
+    ("garbage.vtk", RANDOM),
+]
+
+
+@pytest.mark.parametrize("name, body", UNREADABLE, ids=[c[0] for c in UNREADABLE])
+def test_unreadable_mesh_exits_2_naming_the_file(cli, tmp_path, name, body):
+    p = tmp_path / name
+    p.write_bytes(body)
+    r = cli("check", p)
+    assert r.code == 2, (r.code, r.err)
+    line = one_line(r)
+    assert f"error: {p}: " in line and ("expected a valid" in line or "truncated or not" in line), line
+
+
+@pytest.mark.parametrize("name, body, msg", [
+    ("cut.ply", b"ply\nformat ascii 1.0\nelement vertex 3\n", "truncated or not a PLY file"),
+    ("cut.off", b"OFF\n", "truncated or not an OFF file"),
+])
+def test_truncated_ply_off_header_refused_instead_of_hanging(tmp_path, name, body, msg):
+    """meshio's PLY and OFF readers skip blank lines forever at the end of a cut header: a
+    subprocess with a timeout, so that the old behaviour fails the test instead of hanging it."""
+    p = tmp_path / name
+    p.write_bytes(body)
+    r = subprocess.run([sys.executable, "-m", "muscle_cli", "check", str(p)], capture_output=True, text=True,
+                       cwd=ROOT, timeout=60)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and msg in r.stderr, r.stderr
+
+
+def test_unreadable_vtu_refused_by_a_command_too(cli, tmp_path):
+    p = tmp_path / "cage.vtu"
+    p.write_bytes(b"")
+    r = cli("place", p, "--constraints", tmp_path / "c.json", "-o", tmp_path / "out.vtu")
+    assert r.code == 2 and f"{p}: cannot read as tet mesh" in one_line(r, "place")
+
+
+# --- 16: magnitudes validated on load, before any arithmetic --------------------------------
+def test_huge_obj_coordinate_refused_on_its_line_without_warnings(cli, tmp_path):
+    p = tmp_path / "big.obj"
+    p.write_text(TRI.replace("v 0.1 0 0", "v 1e308 0 0"))
+    r = cli("check", p)
+    assert r.code == 2
+    line = one_line(r)   # before: ~20 lines of RuntimeWarnings, a size warning and "zero-area faces"
+    assert f"{p} line 2: vertex 2 has a coordinate of magnitude over 1e+06" in line
+
+
+@pytest.mark.parametrize("suffix", [".stl", ".vtu"])
+def test_huge_meshio_coordinate_refused(cli, tmp_path, suffix):
+    import meshio
+
+    X = np.array([[0, 0, 0], [0.1, 0, 0], [0, 0.1, 0], [0, 0, 1e300]])
+    p = tmp_path / f"big{suffix}"
+    cells = [("tetra", np.array([[0, 1, 2, 3]]))] if suffix == ".vtu" else \
+        [("triangle", np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]))]
+    meshio.write(p, meshio.Mesh(X, cells))
+    r = cli("check", p)
+    assert r.code == 2
+    line = one_line(r)
+    assert "has too large a coordinate" in line and "magnitude at most 1e+06 (in the file's units)" in line, line
+
+
+def test_coordinate_at_the_bound_is_accepted(cli, tmp_path):
+    """1e6 file units is the bound itself: a mesh reaching it reads (with a size warning)."""
+    p = tmp_path / "edge.obj"
+    p.write_text(TRI.replace("v 0.1 0 0", "v 1e6 0 0"))
+    r = cli("check", "--allow-open", p)
+    assert "magnitude" not in r.err
+
+
+@pytest.mark.parametrize("name, body", [("noise.stl", RANDOM), ("big.obj", TRI.replace("v 0.1 0 0", "v 1e308 0 0").encode())])
+def test_no_numpy_warning_reaches_stderr(tmp_path, name, body):
+    """A subprocess: in-process, pytest's warnings capture would hide the warnings. Before, the
+    random STL printed meshio's "overflow encountered in scalar multiply", the 1e308 OBJ about 20
+    lines of numpy RuntimeWarnings."""
+    p = tmp_path / name
+    p.write_bytes(body)
+    r = run_subprocess("check", p, cwd=ROOT)
+    assert r.code == 2 and "Warning" not in r.err and r.err.count("\n") == 1, r.err
