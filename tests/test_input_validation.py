@@ -11,7 +11,7 @@ import sys
 import numpy as np
 import pytest
 
-from conftest import ROOT, run_subprocess
+from conftest import ROOT, SAMPLE, run_subprocess
 
 TRI = "v 0 0 0\nv 0.1 0 0\nv 0 0.1 0\nv 0 0 0.1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n"  # closed tetrahedron
 
@@ -111,3 +111,55 @@ def test_no_numpy_warning_reaches_stderr(tmp_path, name, body):
     p.write_bytes(body)
     r = run_subprocess("check", p, cwd=ROOT)
     assert r.code == 2 and "Warning" not in r.err and r.err.count("\n") == 1, r.err
+
+
+# --- 12: bad input that raised internal errors ---------------------------------------------
+def constraints_with(select: str) -> str:
+    return '{"version": 1, "constraints": [{"name": "a", "type": "hard", "select": ' + select + '}]}'
+
+
+def nested(depth: int) -> str:
+    """A nodes selector inside ``depth`` all's, as text (json.dumps itself recurses)."""
+    return '{"all": [' * depth + '{"nodes": [0]}' + ']}' * depth
+
+
+@pytest.mark.parametrize("text, msg", [
+    # an integer literal past int64 (OverflowError converting it to an index array)
+    ('{"version": 1, "constraints": [{"name": "a", "type": "hard", "select": {"nodes": [1' + "0" * 30 + ']}}]}',
+     "constraints[0].select.nodes[0]: expected an integer <= 9223372036854775807"),
+    ('{"version": 1, "constraints": [{"name": "a", "type": "hard", "select": {"nodes": [1e30]}}]}',
+     "constraints[0].select.nodes[0]: expected an integer, got a number 1e+30"),
+    # a 400-digit integer where a number is expected (OverflowError in float())
+    ('{"version": 1, "constraints": [{"name": "a", "type": "hard", "select": {"sphere": {"center": [0, 0, 0], '
+     '"radius": 1' + "0" * 400 + '}}}]}', "constraints[0].select.sphere.radius: expected a finite number"),
+    (constraints_with(nested(5000)), "invalid JSON (nested too deeply for Python's parser"),   # RecursionError
+    (constraints_with(nested(40)), "selectors nested more than 32 deep; expected a flatter all/any"),
+])
+def test_constraints_internal_errors_are_input_errors(cli, tmp_path, text, msg):
+    p = tmp_path / "c.json"
+    p.write_text(text)
+    r = cli("check", p)
+    assert r.code == 2 and msg in one_line(r), r.err
+
+
+def test_selector_at_the_depth_bound_is_accepted(cli, tmp_path):
+    p = tmp_path / "c.json"
+    p.write_text(constraints_with(nested(32)))
+    r = cli("check", p)
+    assert r.code == 0, r.err
+
+
+def test_yaml_spec_with_nul_byte(cli, tmp_path):
+    p = tmp_path / "spec.yaml"
+    p.write_bytes(b"version: 1\nsteps:\n  - run: check\x00\n")
+    for args in (("run", p), ("run", "--validate", p)):
+        r = cli(*args)     # before: "internal error: ReaderError", exit 1
+        assert r.code == 2
+        assert one_line(r, "run").endswith(f"{p}:3: invalid YAML at line 3 column 15 (control character #x0000 is not "
+                                           "allowed); expected a text file")
+
+
+def test_deep_selector_on_the_command_line(cli, tmp_path):
+    deep = nested(5000)
+    r = cli("tetra", SAMPLE / "biceps.obj", "-o", tmp_path / "b.vtu", "--origin", deep, "--insertion", deep)
+    assert r.code == 2 and "--origin: invalid JSON selector (nested too deeply)" in one_line(r, "tetra")

@@ -34,8 +34,9 @@ def parse_selector(text: str, option: str):
 
     try:
         data = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise InputError(f"{option}: invalid JSON selector ({e.msg} at column {e.colno}); expected e.g. "
+    except (json.JSONDecodeError, RecursionError) as e:
+        why = f"{e.msg} at column {e.colno}" if isinstance(e, json.JSONDecodeError) else "nested too deeply"
+        raise InputError(f"{option}: invalid JSON selector ({why}); expected e.g. "
                          '\'{"sphere": {"center": [0, 0, 0], "radius": 0.01}}\'') from None
     return parse(data, option)
 

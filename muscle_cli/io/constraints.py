@@ -212,7 +212,14 @@ def apply_pose(X0: np.ndarray, pivot: np.ndarray, R: np.ndarray, T: np.ndarray) 
 
 
 # --- parsing ------------------------------------------------------------------------------
-def _selector(doc: Doc, v, where: str, scale: float) -> Selector:
+# all/any may nest this deep: far more than any scene needs, and far less than Python's recursion
+# limit (evaluating a selector recurses once per level)
+MAX_SELECTOR_DEPTH = 32
+
+
+def _selector(doc: Doc, v, where: str, scale: float, depth: int = 0) -> Selector:
+    if depth > MAX_SELECTOR_DEPTH:
+        raise doc.fail(where, f"selectors nested more than {MAX_SELECTOR_DEPTH} deep; expected a flatter all/any")
     doc.obj(v, where, optional=SELECTOR_KINDS)
     if len(v) != 1:
         raise doc.fail(where, f"expected exactly one of {', '.join(SELECTOR_KINDS)}, got {len(v)} keys")
@@ -238,7 +245,7 @@ def _selector(doc: Doc, v, where: str, scale: float) -> Selector:
         return Selector("near", w, mesh=doc.file(body["mesh"], f"{w}.mesh"),
                         distance=doc.number(body["distance"], f"{w}.distance", min=0) * scale)
     doc.list(body, w, nonempty=True)
-    return Selector(kind, w, children=[_selector(doc, c, f"{w}[{i}]", scale) for i, c in enumerate(body)])
+    return Selector(kind, w, children=[_selector(doc, c, f"{w}[{i}]", scale, depth + 1) for i, c in enumerate(body)])
 
 
 def parse_selector(data, source: str, scale: float = 1.0) -> Selector:

@@ -152,16 +152,25 @@ def load_yaml(path: str | Path) -> Any:
         text = p.read_text(encoding="utf-8")
     except UnicodeDecodeError:
         raise InputError(f"{p}: not a UTF-8 text file; expected a YAML pipeline spec") from None
-    loader = _Loader(text)
+    loader = None
     try:
+        loader = _Loader(text)  # its reader refuses control characters (a NUL byte) right here
         return loader.get_single_data()
+    except RecursionError:
+        raise InputError(f"{p}: invalid YAML (nested too deeply); expected a pipeline spec") from None
+    except yaml.reader.ReaderError as e:  # no mark, only a character position
+        line = text.count("\n", 0, e.position) + 1
+        col = e.position - (text.rfind("\n", 0, e.position) + 1) + 1
+        raise InputError(f"{p}:{line}: invalid YAML at line {line} column {col} (control character "
+                         f"#x{e.character:04x} is not allowed); expected a text file") from None
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None) or getattr(e, "context_mark", None)
         where = f":{mark.line + 1}" if mark else ""
         at = f" at line {mark.line + 1} column {mark.column + 1}" if mark else ""
         raise InputError(f"{p}{where}: invalid YAML{at} ({getattr(e, 'problem', None) or e})") from None
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()
 
 
 def parse_value(text: str) -> Any:

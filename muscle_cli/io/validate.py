@@ -8,12 +8,15 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from muscle_cli.errors import InputError
+
+INT64_MAX = 2**63 - 1
 
 
 def _show(v: Any) -> str:
@@ -66,7 +69,10 @@ class Doc:
                strict_min: bool = False) -> float:
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             raise self.fail(where, f"expected a number, got {_kind(v)} {_show(v)}")
-        x = float(v)
+        try:
+            x = float(v)
+        except OverflowError:  # an integer literal of hundreds of digits
+            x = math.inf
         if not math.isfinite(x):
             raise self.fail(where, f"expected a finite number, got {_show(v)}")
         if min is not None and (x < min or (strict_min and x == min)):
@@ -75,11 +81,15 @@ class Doc:
             raise self.fail(where, f"expected a number <= {max:g}, got {_show(v)}")
         return x
 
-    def integer(self, v: Any, where: str, *, min: int | None = None) -> int:
+    def integer(self, v: Any, where: str, *, min: int | None = None, max: int = INT64_MAX) -> int:
+        """An integer in [``min``, ``max``]; ``max`` defaults to the largest int64, which every
+        array index of ours is."""
         if isinstance(v, bool) or not isinstance(v, int):
             raise self.fail(where, f"expected an integer, got {_kind(v)} {_show(v)}")
         if min is not None and v < min:
             raise self.fail(where, f"expected an integer >= {min}, got {v}")
+        if v > max:
+            raise self.fail(where, f"expected an integer <= {max}, got {_show(v)}")
         return int(v)
 
     def vector(self, v: Any, where: str, n: int = 3) -> np.ndarray:
@@ -109,6 +119,9 @@ def load_json(path: str | Path) -> Any:
         raise InputError(f"{p} line {e.lineno} column {e.colno}: invalid JSON ({e.msg})") from None
     except UnicodeDecodeError:
         raise InputError(f"{p}: not a UTF-8 text file; expected JSON") from None
+    except RecursionError:
+        raise InputError(f"{p}: invalid JSON (nested too deeply for Python's parser, about "
+                         f"{sys.getrecursionlimit()} levels); expected a flatter document") from None
 
 
 def check_version(doc: Doc, data: dict, supported: tuple[int, ...] = (1,)) -> int:
