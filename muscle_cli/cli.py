@@ -3,7 +3,8 @@
 ``muscle --help`` lists every subcommand from the table below without importing any of them
 (numba, vtk and pyvista stay out of start-up). Errors: `MuscleError` subclasses become one line
 on stderr, ``muscle COMMAND: error: MESSAGE``, and the exit code of the error (2 bad input, 1
-failure while computing); click's own usage errors exit 2.
+failure while computing); click's own usage errors exit 2, in the same one-line form with the
+usage after the message.
 """
 
 from __future__ import annotations
@@ -58,6 +59,19 @@ def cli() -> None:
     """
 
 
+def click_error_line(prog: str, e: click.ClickException) -> str:
+    """click's error as one line, like ours: ``muscle place: error: Invalid value for '--dt': ...
+    (usage: muscle place [OPTIONS] CAGE.vtu; see muscle place --help)``. click's own format is a
+    "Usage:" block over several lines, which breaks scripts that grep stderr."""
+    msg = " ".join(e.format_message().split())
+    msg = msg[:-1] if msg.endswith(".") else msg
+    ctx = getattr(e, "ctx", None)
+    if ctx is None:
+        return f"{prog}: error: {msg}"
+    usage = " ".join(ctx.get_usage().split()).removeprefix("Usage: ")
+    return f"{ctx.command_path}: error: {msg} (usage: {usage}; see {ctx.command_path} --help)"
+
+
 def main(argv: list[str] | None = None) -> None:
     from muscle_cli.errors import MuscleError
 
@@ -74,8 +88,11 @@ def main(argv: list[str] | None = None) -> None:
     except click.Abort:
         click.echo(f"{prog}: aborted", err=True)
         sys.exit(1)
-    except click.ClickException as e:
+    except click.exceptions.NoArgsIsHelpError as e:  # bare "muscle": the help, as click shows it
         e.show()
+        sys.exit(e.exit_code)
+    except click.ClickException as e:
+        click.echo(click_error_line(prog, e), err=True)
         sys.exit(e.exit_code)
     except KeyboardInterrupt:
         click.echo(f"{prog}: interrupted", err=True)

@@ -71,4 +71,4 @@ def test_brush_bad_options(cli, tmp_path):
     r = cli("brush", SAMPLE / "biceps.obj", "-o", tmp_path / "o.obj", "--center", "1,2", "--radius", "1", "--amount", "1")
     assert r.code == 2 and "--center 1,2: expected three comma-separated numbers X,Y,Z" in r.err
     r = cli("brush", SAMPLE / "biceps.obj", "-o", tmp_path / "o.obj", "--center", "1,2,3", "--radius", "-1", "--amount", "1")
-    assert r.code == 2 and "--radius -1.0: expected a positive number" in r.err
+    assert r.code == 2 and "Invalid value for '--radius': -1.0 is not in the range x>0" in r.err

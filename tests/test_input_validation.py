@@ -163,3 +163,80 @@ def test_deep_selector_on_the_command_line(cli, tmp_path):
     deep = nested(5000)
     r = cli("tetra", SAMPLE / "biceps.obj", "-o", tmp_path / "b.vtu", "--origin", deep, "--insertion", deep)
     assert r.code == 2 and "--origin: invalid JSON selector (nested too deeply)" in one_line(r, "tetra")
+
+
+# --- 14: every float option finite and in range, through one shared type --------------------
+def float_options():
+    """(command, option) for every float option of every command."""
+    import click
+
+    from muscle_cli.cli import COMMANDS, cli as group
+
+    out = []
+    for name in COMMANDS:
+        cmd = group.get_command(None, name)
+        for p in cmd.params:
+            if isinstance(p, click.Option) and isinstance(p.type, click.types.FloatParamType):
+                out.append((name, p))
+    return out
+
+
+def test_every_float_option_uses_the_shared_finite_type():
+    from muscle_cli.commands.options import FiniteFloat
+
+    opts = float_options()
+    assert len(opts) >= 40   # place 15, simulate 15, tetra 6, brush 2, sculpt-resolve 2, wrap 1
+    plain = [f"{c} {p.opts[-1]}" for c, p in opts if not isinstance(p.type, FiniteFloat)]
+    assert plain == []
+
+
+@pytest.mark.parametrize("command, option", [(c, p.opts[-1]) for c, p in float_options()],
+                         ids=[f"{c}{p.opts[-1]}" for c, p in float_options()])
+@pytest.mark.parametrize("value", ["nan", "inf", "-inf"])
+def test_every_float_option_refuses_non_finite(cli, command, option, value):
+    r = cli(command, option, value)
+    assert r.code == 2
+    line = one_line(r, command)
+    assert f"Invalid value for '{option}': '{value}' is not a finite number; expected a finite number" in line
+
+
+@pytest.mark.parametrize("args, msg", [
+    (("sculpt-resolve", SAMPLE / "biceps.obj", SAMPLE / "biceps.obj", "--collider", SAMPLE / "humerus.obj",
+      "--offset", "nan"), "'--offset': 'nan' is not a finite number; expected a finite number in the range x>=0"),
+    (("wrap", "c.vtu", "--from", "a.obj", "--to", "b.obj", "--min-dihedral", "nan"),
+     "'--min-dihedral': 'nan' is not a finite number; expected a finite number in the range 0<=x<=60"),
+    (("tetra", SAMPLE / "biceps.obj", "--max-volume", "nan"),
+     "'--max-volume': 'nan' is not a finite number; expected a finite number in the range x>0"),
+    (("tetra", SAMPLE / "biceps.obj", "--tendon-fraction", "nan"),
+     "'--tendon-fraction': 'nan' is not a finite number; expected a finite number in the range 0<=x<0.5"),
+    (("tetra", SAMPLE / "biceps.obj", "--tendon-fraction", "0.5"), "'--tendon-fraction': 0.5 is not in the range 0<=x<0.5"),
+    (("brush", SAMPLE / "biceps.obj", "--center", "0,0,0", "--radius", "0.01", "--amount", "nan"),
+     "'--amount': 'nan' is not a finite number; expected a finite number ("),
+])
+def test_nan_options_of_the_issue(cli, tmp_path, args, msg):
+    r = cli(*args, "-o", tmp_path / "out.obj")
+    assert r.code == 2 and msg in one_line(r, args[0]), r.err
+    assert not (tmp_path / "out.obj").exists()
+
+
+def test_spec_values_checked_by_the_same_type(cli, tmp_path):
+    spec = tmp_path / "s.yaml"
+    spec.write_text(f"version: 1\nsteps:\n  - run: sculpt-resolve\n    in: [{SAMPLE / 'biceps.obj'}, {SAMPLE / 'biceps.obj'}]\n"
+                    f"    collider: [{SAMPLE / 'humerus.obj'}]\n    out: {tmp_path / 'r.obj'}\n    offset: .nan\n")
+    r = cli("run", "--validate", spec)
+    assert r.code == 2 and "'nan' is not a finite number" in r.err.strip().splitlines()[-1], r.err
+
+
+# --- 17: click's usage errors on one line -----------------------------------------------------
+@pytest.mark.parametrize("args, head, usage", [
+    (("place", "--dt", "-1"), "muscle place: error: Invalid value for '--dt': -1.0 is not in the range x>0",
+     "(usage: muscle place [OPTIONS] CAGE.vtu; see muscle place --help)"),
+    (("place", "--bogus"), "muscle place: error: No such option '--bogus'", "see muscle place --help)"),
+    (("frobnicate",), "muscle: error: No such command 'frobnicate'", "(usage: muscle [OPTIONS] COMMAND [ARGS]...; "
+                                                                    "see muscle --help)"),
+    (("tetra", "x.obj"), "muscle tetra: error: Missing option '-o' / '--output'", "see muscle tetra --help)"),
+])
+def test_usage_errors_are_one_line_with_the_usage_after(args, head, usage):
+    r = run_subprocess(*args, cwd=ROOT)    # real stderr: click's block was "Usage: ..." over 4 lines
+    assert r.code == 2
+    assert r.err.count("\n") == 1 and r.err.startswith(head) and r.err.rstrip().endswith(usage), r.err

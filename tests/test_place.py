@@ -65,7 +65,7 @@ def test_existing_output_refused_before_computing(cli, cages, tmp_path):
 def test_bad_options(cli, cages, tmp_path):
     r = cli("place", cages / "biceps.vtu", "--constraints", SAMPLE / "place_biceps.json", "-o", tmp_path / "p.vtu",
             "--poisson", "0.5")
-    assert r.code == 2 and "--poisson 0.5: expected a value in (-1, 0.5)" in r.err
+    assert r.code == 2 and "Invalid value for '--poisson': 0.5 is not in the range -1<x<0.5" in r.err
     r = cli("place", cages / "biceps.vtu", "--constraints", tmp_path / "none.json", "-o", tmp_path / "p.vtu")
     assert r.code == 2 and "no such file" in r.err
     assert not (tmp_path / "p.vtu").exists()
@@ -235,9 +235,10 @@ def test_settle_auto_is_the_same_run_stopped_and_reports_its_bound(cli, cages, t
     (("--settle", "soon"), "--settle soon: expected a time in s (a number >= 0) or auto"),
     (("--settle", "-1"), "--settle -1: expected a time in s (a number >= 0) or auto"),
     (("--settle", "auto", "--steps", "3"), "--settle auto and --steps: give one of them"),
-    (("--settle-max", "0"), "--settle-max 0.0: expected a positive number"),
-    (("--settle-tol", "nan"), "--settle-tol nan: expected a positive number"),
-    (("--contact-ramp", "-0.1"), "--contact-ramp -0.1: expected a time in s (a number >= 0)"),
+    (("--settle-max", "0"), "Invalid value for '--settle-max': 0.0 is not in the range x>0"),
+    (("--settle-tol", "nan"), "Invalid value for '--settle-tol': 'nan' is not a finite number; expected a finite number "
+                              "in the range x>0"),
+    (("--contact-ramp", "-0.1"), "Invalid value for '--contact-ramp': -0.1 is not in the range x>=0"),
 ])
 def test_bad_settle_and_ramp_options(cli, cages, tmp_path, args, message):
     r = cli("place", cages / "biceps.vtu", "--constraints", SAMPLE / "place_biceps.json", "-o", tmp_path / "p.vtu", *args)

@@ -373,17 +373,17 @@ def test_parallel_gives_the_same_results(cli, work, tmp_path_factory, monkeypatc
 
 def test_failing_step_stops_dependents_and_exits_with_its_code(cli, work):
     spec = write_spec(work / "s.yaml", CHAIN)
-    r = cli("run", spec.name, "--set", "b.radius=-1")  # passes click's float check, refused by brush: exit 2
+    r = cli("run", spec.name, "--set", "b.center=nan,0,0")  # a string to the spec, refused by brush: exit 2
     assert r.code == 2
     last = r.err.strip().splitlines()[-1]
-    assert last == ("muscle run: error: step 2 'b' (brush) failed (exit 2): muscle brush: error: --radius -1.0: "
-                    "expected a positive number")
+    assert last == ("muscle run: error: step 2 'b' (brush) failed (exit 2): muscle brush: error: --center nan,0,0: "
+                    "expected three comma-separated numbers X,Y,Z")
     st = statuses(r.err)
     assert st["a"] == "ran" and st["b"] == "FAILED" and st["c"] == "not" and st["d"] == "not"
     assert "needs step 2 'b' (brush), which failed" in r.err and "failed (exit 2)" in r.out
     assert not (work / "out" / "b.obj").exists() and not (work / "out" / "b.json").exists()
     assert not list((work / "out").glob(".*tmp*"))  # no half-written file
-    r = cli("run", spec.name, "--set", "b.radius=-1", "-k")  # keep going: d runs, c still cannot
+    r = cli("run", spec.name, "--set", "b.center=nan,0,0", "-k")  # keep going: d runs, c still cannot
     assert r.code == 2
     st = statuses(r.err)
     assert st["a"] == "skipped" and st["d"] == "ran" and st["c"] == "not" and st["checked"] == "not"

@@ -121,7 +121,7 @@ def test_bad_sweeps_and_scenes_exit_2_naming_the_option(cli, bar, tmp_path):
         (["--sweep", "dt=0.02,abc"], "--sweep dt=0.02,abc: Invalid value for '--dt': 'abc' is not a valid float"),
         (["--sweep", "dt"], "--sweep dt: expected KEY=V1,V2,..."),
         (["--sweep", "dt=0.02", "--sweep", "dt=0.01"], "dt is swept twice"),
-        (["--sweep", "dt=0.02,-0.01"], "expected a positive number for dt"),
+        (["--sweep", "dt=0.02,-0.01"], "Invalid value for '--dt': -0.01 is not in the range x>0"),
         (["--sweep", "dt=0.02,0.02"], "value '0.02' given twice"),
         (["--sweep", "fps=10,20"], "--sweep fps=10,20: --fps cannot be swept (every setting must write its frames"),
         (["--sweep", "material=muscle,rubber"], "unknown material 'rubber'; expected one of muscle, stvk"),

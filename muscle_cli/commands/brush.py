@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import math
 
 import click
 import numpy as np
 
-from muscle_cli.commands.options import common, overwrite_opt, report_opt, units_opt
+from muscle_cli.commands.options import FINITE, POSITIVE, common, overwrite_opt, report_opt, units_opt
 from muscle_cli.errors import InputError
 
 
@@ -25,8 +24,8 @@ def _vec(text: str, option: str) -> np.ndarray:
 @click.argument("input_path", metavar="IN.obj", type=click.Path(dir_okay=False))
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="Sculpted OBJ.")
 @click.option("--center", required=True, help="Brush centre X,Y,Z (in --units).")
-@click.option("--radius", required=True, type=float, help="Brush radius (in --units).")
-@click.option("--amount", required=True, type=float, help="Displacement at the centre (in --units; negative pushes in).")
+@click.option("--radius", required=True, type=POSITIVE, help="Brush radius (in --units).")
+@click.option("--amount", required=True, type=FINITE, help="Displacement at the centre (in --units; negative pushes in).")
 @click.option("--direction", default="normal", show_default=True, help="normal, or a fixed direction X,Y,Z.")
 @click.option("--falloff", type=click.Choice(["smooth", "linear"]), default="smooth", show_default=True)
 @units_opt
@@ -52,10 +51,6 @@ def command(input_path, output, center, radius, amount, direction, falloff, unit
     units = units or "m"  # surfaces carry no units marker: metres unless told
     s = units_scale(units)
     c = _vec(center, "--center") * s
-    if not (radius > 0 and math.isfinite(radius)):
-        raise InputError(f"--radius {radius}: expected a positive number")
-    if not math.isfinite(amount):
-        raise InputError(f"--amount {amount}: expected a finite number")
     d = direction if direction == "normal" else _vec(direction, "--direction")
     if not isinstance(d, str) and np.linalg.norm(d) == 0:
         raise InputError(f"--direction {direction}: expected a non-zero vector")

@@ -3,12 +3,45 @@
 from __future__ import annotations
 
 import logging
+import math
 
 import click
 
 from muscle_cli.io.obj import UNITS
 
 log = logging.getLogger("muscle_cli")
+
+
+class FiniteFloat(click.FloatRange):
+    """The type of every float option of every command: a finite number in [``min``, ``max``]
+    (``min_open``/``max_open`` leave an end out; None: unbounded). NaN and inf are refused:
+    click's FloatRange lets NaN through every bound, since NaN compares false with everything.
+    The range shows in --help, and a spec's value is checked by the same type (`muscle run`)."""
+
+    name = "float"
+
+    def __init__(self, min: float | None = None, max: float | None = None, *, min_open: bool = False,
+                 max_open: bool = False):
+        super().__init__(min=min, max=max, min_open=min_open, max_open=max_open)
+
+    def convert(self, value, param, ctx):
+        try:
+            x = float(value)
+        except (TypeError, ValueError):
+            x = 0.0  # not a number at all: click's own message below
+        if not math.isfinite(x):
+            within = "" if self.min is None and self.max is None else f" in the range {self._describe_range()}"
+            self.fail(f"{value!r} is not a finite number; expected a finite number{within}", param, ctx)
+        return super().convert(value, param, ctx)
+
+    def _describe_range(self) -> str:
+        return "finite" if self.min is None and self.max is None else super()._describe_range()
+
+
+POSITIVE = FiniteFloat(min=0, min_open=True)   # > 0: moduli, densities, time steps, tolerances
+NONNEGATIVE = FiniteFloat(min=0)               # >= 0: damping, offsets, ramps
+FINITE = FiniteFloat()                         # any finite number (a signed displacement)
+POISSON = FiniteFloat(min=-1, max=0.5, min_open=True, max_open=True)  # a stable isotropic solid
 
 
 def _verbosity(ctx: click.Context, param: click.Parameter, value: int) -> int:

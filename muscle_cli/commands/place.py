@@ -17,7 +17,8 @@ from pathlib import Path
 import click
 import numpy as np
 
-from muscle_cli.commands.options import common, log, overwrite_opt, preview_opt, report_opt, units_opt
+from muscle_cli.commands.options import (NONNEGATIVE, POISSON, POSITIVE, common, log, overwrite_opt,
+                                         preview_opt, report_opt, units_opt)
 from muscle_cli.errors import ComputeError, InputError
 from muscle_cli.fem.colliders import SDFCollider, SurfaceCollider
 from muscle_cli.fmt import significant
@@ -77,36 +78,36 @@ def tet_volume(x, tets) -> float:
 @click.option("--muscle", "muscles", multiple=True, type=click.Path(dir_okay=False),
               help="Another muscle's cage VTU, rigid here (BVH of its render surface). Repeatable.")
 @click.option("--material", type=click.Choice(MATERIALS), default="stvk", show_default=True)
-@click.option("--youngs", type=float, default=50e3, show_default=True, help="Young's modulus, Pa.")
-@click.option("--poisson", type=float, default=0.45, show_default=True)
-@click.option("--density", type=float, default=1060.0, show_default=True, help="kg/m^3.")
-@click.option("--dt", type=float, default=0.01, show_default=True, help="Time step, s.")
-@click.option("--duration", type=float, default=None,
+@click.option("--youngs", type=POSITIVE, default=50e3, show_default=True, help="Young's modulus, Pa.")
+@click.option("--poisson", type=POISSON, default=0.45, show_default=True)
+@click.option("--density", type=POSITIVE, default=1060.0, show_default=True, help="kg/m^3.")
+@click.option("--dt", type=POSITIVE, default=0.01, show_default=True, help="Time step, s.")
+@click.option("--duration", type=POSITIVE, default=None,
               help="Simulated time, s (default: the last key, or the end of --contact-ramp if later, + --settle).")
 @click.option("--steps", type=int, default=None, help="Number of steps (instead of --duration).")
 @click.option("--settle", default="0.25", show_default=True, metavar="S|auto",
               help="Time after the last key (or the end of --contact-ramp if later), s; auto: step on until the muscle "
                    "is at rest (--settle-tol), for at most --settle-max s.")
-@click.option("--settle-max", type=float, default=20.0, show_default=True,
+@click.option("--settle-max", type=POSITIVE, default=20.0, show_default=True,
               help="With --settle auto: the most time to step after the last key, s.")
-@click.option("--settle-tol", type=float, default=1e-3, show_default=True,
+@click.option("--settle-tol", type=POSITIVE, default=1e-3, show_default=True,
               help="Motion that still counts as rest, relative to the bounding-box diagonal (the report's settled).")
 @click.option("--fail-on-unsettled", is_flag=True, help="Exit 1 (nothing written) if the muscle is not at rest at the end.")
 @click.option("--newton", type=int, default=10, show_default=True, help="Max Newton iterations per step (1: VEGA-linearised).")
-@click.option("--tol", type=float, default=1e-4, show_default=True,
+@click.option("--tol", type=POSITIVE, default=1e-4, show_default=True,
               help="Newton stops when max|dx| < tol * (bounding-box diagonal) * dt / 1 s.")
-@click.option("--damping-stiffness", type=float, default=0.01, show_default=True, help="Rayleigh beta, s.")
-@click.option("--damping-mass", type=float, default=0.0, show_default=True, help="Rayleigh alpha, 1/s.")
+@click.option("--damping-stiffness", type=NONNEGATIVE, default=0.01, show_default=True, help="Rayleigh beta, s.")
+@click.option("--damping-mass", type=NONNEGATIVE, default=0.0, show_default=True, help="Rayleigh alpha, 1/s.")
 @click.option("--mass", type=click.Choice(["lumped", "consistent"]), default="lumped", show_default=True)
 @click.option("--quasistatic", is_flag=True, help="Drop inertia and damping (a sequence of equilibria).")
-@click.option("--collision-offset", type=float, default=0.001, show_default=True, help="Offset hull delta, m.")
-@click.option("--contact-stiffness", type=float, default=2000.0, show_default=True, help="Penalty stiffness, N/m per render vertex.")
-@click.option("--contact-damping", type=float, default=0.0, show_default=True,
+@click.option("--collision-offset", type=NONNEGATIVE, default=0.001, show_default=True, help="Offset hull delta, m.")
+@click.option("--contact-stiffness", type=POSITIVE, default=2000.0, show_default=True, help="Penalty stiffness, N/m per render vertex.")
+@click.option("--contact-damping", type=NONNEGATIVE, default=0.0, show_default=True,
               help="Contact damping, s (times the stiffness; 0.002 cost 1 unconverged step of 75 on the sample arm).")
-@click.option("--contact-ramp", type=float, default=0.1, show_default=True,
+@click.option("--contact-ramp", type=NONNEGATIVE, default=0.1, show_default=True,
               help="Render vertices that start inside a collider's offset hull are eased out to it over this time, s "
                    "(0: the full push at once).")
-@click.option("--voxel", type=float, default=None, help="SDF voxel size, m (default: from the bone size).")
+@click.option("--voxel", type=POSITIVE, default=None, help="SDF voxel size, m (default: from the bone size).")
 @click.option("--sdf-cache", type=click.Path(file_okay=False), default=None,
               help="Folder of cached bone SDFs (default: $XDG_CACHE_HOME/muscle_cli/sdf).")
 @click.option("--name", "muscle_name", default=None,
@@ -145,18 +146,9 @@ def command(cage_path, constraints_path, output, render_out, bones, muscles, mat
     from muscle_cli.io.meshes import read_cage_file, read_surface
     from muscle_cli.io.report import Report
 
-    for name, v, lo in (("--youngs", youngs, 0), ("--density", density, 0), ("--dt", dt, 0),
-                        ("--contact-stiffness", contact_stiffness, 0)):
-        if not (v > lo and math.isfinite(v)):
-            raise InputError(f"{name} {v}: expected a positive number")
-    if not (-1 < poisson < 0.5):
-        raise InputError(f"--poisson {poisson}: expected a value in (-1, 0.5)")
-    if collision_offset < 0 or contact_damping < 0 or damping_stiffness < 0 or damping_mass < 0:
-        raise InputError("--collision-offset, --contact-damping, --damping-stiffness and --damping-mass must be >= 0")
+    # every float option's range is its type's (FiniteFloat); what is left is how options combine
     if newton < 1:
         raise InputError(f"--newton {newton}: expected at least 1")
-    if not (tol > 0):
-        raise InputError(f"--tol {tol}: expected a positive number")
     if steps is not None and duration is not None:
         raise InputError("--steps and --duration: give one of them")
     steps_given = steps
@@ -173,11 +165,6 @@ def command(cage_path, constraints_path, output, render_out, bones, muscles, mat
             settle = float("nan")
         if not (settle >= 0 and math.isfinite(settle)):
             raise InputError(f"--settle {raw}: expected a time in s (a number >= 0) or auto")
-    for name, v in (("--settle-max", settle_max), ("--settle-tol", settle_tol)):
-        if not (v > 0 and math.isfinite(v)):
-            raise InputError(f"{name} {v}: expected a positive number")
-    if not (contact_ramp >= 0 and math.isfinite(contact_ramp)):
-        raise InputError(f"--contact-ramp {contact_ramp}: expected a time in s (a number >= 0)")
 
     inputs = [cage_path, constraints_path, *bones, *muscles]
     outs = Outputs(overwrite=overwrite, inputs=inputs + [str(render_sidecar(cage_path))])

@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import click
 
-from muscle_cli.commands.options import common, overwrite_opt, report_opt, units_opt
-from muscle_cli.errors import InputError
+from muscle_cli.commands.options import NONNEGATIVE, common, overwrite_opt, report_opt, units_opt
 
 
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
@@ -14,9 +13,9 @@ from muscle_cli.errors import InputError
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="Resolved OBJ.")
 @click.option("--collider", "colliders", multiple=True, required=True, type=click.Path(dir_okay=False),
               help="A closed surface the sculpt must not enter (bone, other muscle). Repeatable.")
-@click.option("--offset", type=float, default=0.0, show_default=True,
+@click.option("--offset", type=NONNEGATIVE, default=0.0, show_default=True,
               help="Stop this far (in --units) short of a collider, as the placement's offset hull.")
-@click.option("--epsilon", type=float, default=0.0, show_default=True,
+@click.option("--epsilon", type=NONNEGATIVE, default=0.0, show_default=True,
               help="Motions at or below this (in --units) count as unchanged.")
 @units_opt
 @overwrite_opt
@@ -39,8 +38,6 @@ def command(before, after, output, colliders, offset, epsilon, units, overwrite,
     from muscle_cli.io.report import Report
 
     units = units or "m"  # surfaces carry no units marker: metres unless told
-    if offset < 0 or epsilon < 0:
-        raise InputError("--offset and --epsilon must be >= 0")
     outs = Outputs(overwrite=overwrite, inputs=[before, after, *colliders])
     out = outs.add(output)
     out_rep = outs.add(report_path, option="--report")

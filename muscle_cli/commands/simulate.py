@@ -9,14 +9,14 @@ solver `muscle_cli.fem.integrate`, the frame files `muscle_cli.io.frames`.
 
 from __future__ import annotations
 
-import math
 import time
 from pathlib import Path
 
 import click
 import numpy as np
 
-from muscle_cli.commands.options import common, log, overwrite_opt, preview_opt, report_opt, units_opt
+from muscle_cli.commands.options import (NONNEGATIVE, POISSON, POSITIVE, common, log, overwrite_opt,
+                                         preview_opt, report_opt, units_opt)
 from muscle_cli.errors import ComputeError, InputError
 from muscle_cli.fmt import significant
 
@@ -59,14 +59,6 @@ def _parse_activation(v, where):
     return read_activation(v)
 
 
-def _check_positive(**kw):
-    for name, v in kw.items():
-        if v is None:
-            continue
-        if not (v > 0 and math.isfinite(v)):
-            raise InputError(f"--{name.replace('_', '-')} {v}: expected a positive number")
-
-
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
 @click.argument("cages", metavar="CAGE.vtu [CAGE2.vtu ...]", nargs=-1, required=True, type=click.Path(dir_okay=False))
 @click.option("--name", "cage_names", multiple=True,
@@ -79,30 +71,30 @@ def _check_positive(**kw):
               help="Output folder: NAME.pvd + NAME/NAME.####.vtu and .obj frames, report.json.")
 @click.option("--material", "materials", multiple=True,
               help=f"{'|'.join(MATERIALS)}; NAME=... for one muscle. Repeatable. Default muscle.")
-@click.option("--youngs", type=float, default=50e3, show_default=True, help="Young's modulus of the belly, Pa.")
-@click.option("--tendon-youngs", type=float, default=1e7, show_default=True,
+@click.option("--youngs", type=POSITIVE, default=50e3, show_default=True, help="Young's modulus of the belly, Pa.")
+@click.option("--tendon-youngs", type=POSITIVE, default=1e7, show_default=True,
               help="Young's modulus of the tendon region, Pa (stiff: a tendon is far thinner than the belly it carries).")
-@click.option("--sigma-max", type=float, default=1e5, show_default=True, help="Maximum isometric fibre stress, Pa.")
-@click.option("--poisson", type=float, default=0.48, show_default=True,
+@click.option("--sigma-max", type=NONNEGATIVE, default=1e5, show_default=True, help="Maximum isometric fibre stress, Pa.")
+@click.option("--poisson", type=POISSON, default=0.48, show_default=True,
               help="Poisson's ratio (0.48: muscle keeps its volume within ~3 %% under full activation).")
-@click.option("--density", type=float, default=1060.0, show_default=True, help="kg/m^3.")
-@click.option("--dt", type=float, default=0.01, show_default=True, help="Time step, s.")
-@click.option("--duration", type=float, default=None, help="Simulated time, s (default: the last key of the activation, constraints and bones).")
-@click.option("--fps", type=float, default=24.0, show_default=True, help="Output frames per second (the nearest step is written).")
+@click.option("--density", type=POSITIVE, default=1060.0, show_default=True, help="kg/m^3.")
+@click.option("--dt", type=POSITIVE, default=0.01, show_default=True, help="Time step, s.")
+@click.option("--duration", type=POSITIVE, default=None, help="Simulated time, s (default: the last key of the activation, constraints and bones).")
+@click.option("--fps", type=POSITIVE, default=24.0, show_default=True, help="Output frames per second (the nearest step is written).")
 @click.option("--newton", type=int, default=10, show_default=True, help="Max Newton iterations per step.")
-@click.option("--tol", type=float, default=1e-4, show_default=True,
+@click.option("--tol", type=POSITIVE, default=1e-4, show_default=True,
               help="Newton stops when max|dx| < tol * (bounding-box diagonal) * dt / 1 s.")
 @click.option("--quasistatic", is_flag=True, help="Drop inertia and damping (a sequence of equilibria).")
-@click.option("--damping-stiffness", type=float, default=0.01, show_default=True, help="Rayleigh beta, s.")
-@click.option("--damping-mass", type=float, default=0.0, show_default=True, help="Rayleigh alpha, 1/s.")
+@click.option("--damping-stiffness", type=NONNEGATIVE, default=0.01, show_default=True, help="Rayleigh beta, s.")
+@click.option("--damping-mass", type=NONNEGATIVE, default=0.0, show_default=True, help="Rayleigh alpha, 1/s.")
 @click.option("--bone", "bones", multiple=True, type=click.Path(dir_okay=False),
               help="Bone surface (SDF); keyed by the constraints file's \"bones\" entry of its file stem. Repeatable.")
-@click.option("--collision-offset", type=float, default=0.001, show_default=True, help="Offset hull delta, m.")
-@click.option("--contact-stiffness", type=float, default=2000.0, show_default=True, help="Penalty stiffness, N/m per render vertex.")
-@click.option("--contact-damping", type=float, default=0.0, show_default=True, help="Contact damping, s.")
+@click.option("--collision-offset", type=NONNEGATIVE, default=0.001, show_default=True, help="Offset hull delta, m.")
+@click.option("--contact-stiffness", type=POSITIVE, default=2000.0, show_default=True, help="Penalty stiffness, N/m per render vertex.")
+@click.option("--contact-damping", type=NONNEGATIVE, default=0.0, show_default=True, help="Contact damping, s.")
 @click.option("--muscle-collisions/--no-muscle-collisions", default=True, show_default=True,
               help="Collide the muscles with each other (BVH of each render surface, refitted per step).")
-@click.option("--voxel", type=float, default=None, help="SDF voxel size, m (default: from the bone size).")
+@click.option("--voxel", type=POSITIVE, default=None, help="SDF voxel size, m (default: from the bone size).")
 @click.option("--sdf-cache", type=click.Path(file_okay=False), default=None,
               help="Folder of cached bone SDFs (default: $XDG_CACHE_HOME/muscle_cli/sdf).")
 @click.option("--usd", "usd_path", type=click.Path(dir_okay=False), default=None,
@@ -147,15 +139,7 @@ def command(cages, cage_names, constraints_path, activations, output, materials,
     from muscle_cli.simulation import (Body, BoneBody, build_scene, element_fields, element_groups, frame_steps,
                                        last_key_time, render_embedding, volume)
 
-    _check_positive(youngs=youngs, tendon_youngs=tendon_youngs, density=density, dt=dt, fps=fps,
-                    contact_stiffness=contact_stiffness, duration=duration, tol=tol)
-    if not (-1 < poisson < 0.5):
-        raise InputError(f"--poisson {poisson}: expected a value in (-1, 0.5)")
-    for name, v in (("--sigma-max", sigma_max), ("--collision-offset", collision_offset),
-                    ("--contact-damping", contact_damping), ("--damping-stiffness", damping_stiffness),
-                    ("--damping-mass", damping_mass)):
-        if not (v >= 0 and math.isfinite(v)):
-            raise InputError(f"{name} {v}: expected a number >= 0")
+    # every float option's range is its type's (FiniteFloat); what is left is how options combine
     if newton < 1:
         raise InputError(f"--newton {newton}: expected at least 1")
     if cage_names and len(cage_names) != len(cages):

@@ -14,7 +14,8 @@ from pathlib import Path
 import click
 import numpy as np
 
-from muscle_cli.commands.options import common, log, overwrite_opt, preview_opt, report_opt, units_opt
+from muscle_cli.commands.options import (FiniteFloat, common, log, overwrite_opt, preview_opt, report_opt,
+                                         units_opt)
 from muscle_cli.errors import ComputeError, InputError
 
 DEFAULT_TARGET = 2000
@@ -121,11 +122,11 @@ def _read_input(path: Path, units: str, repair: bool, strict: bool):
 @click.option("--target-tets", type=click.IntRange(min=20), default=None,
               help=f"Aim for this many tets (within 15 %%); picks the cage surface's resolution and the volume bound. "
                    f"Default {DEFAULT_TARGET} when neither --max-volume nor --cage-faces is given.")
-@click.option("--max-volume", type=click.FloatRange(min=0, min_open=True), default=None,
+@click.option("--max-volume", type=FiniteFloat(min=0, min_open=True), default=None,
               help="TetGen's volume bound per tet, in m^3 (SI like every option; --units applies to mesh files).")
-@click.option("--min-dihedral", type=click.FloatRange(min=0, max=25), default=10.0, show_default=True,
+@click.option("--min-dihedral", type=FiniteFloat(min=0, max=25), default=10.0, show_default=True,
               help="TetGen's minimum dihedral angle bound, degrees.")
-@click.option("--radius-edge", type=click.FloatRange(min=1.0, min_open=True), default=1.5, show_default=True,
+@click.option("--radius-edge", type=FiniteFloat(min=1.0, min_open=True), default=1.5, show_default=True,
               help="TetGen's radius-edge ratio bound (-q).")
 @click.option("--cage-faces", type=click.IntRange(min=20), default=None,
               help="Isotropically remesh a copy of the surface to about this many triangles first (a cage coarser than the render mesh).")
@@ -133,12 +134,12 @@ def _read_input(path: Path, units: str, repair: bool, strict: bool):
               help="Render mesh to embed (default: the input surface at full resolution).")
 @click.option("--origin", default=None, help='Selector JSON for the origin nodes, e.g. \'{"sphere": {"center": [0, 0, 0], "radius": 0.01}}\' (m).')
 @click.option("--insertion", default=None, help="Selector JSON for the insertion nodes (default for both: the extreme ends along the principal axis).")
-@click.option("--tendon-fraction", type=click.FloatRange(min=0, max=0.5, max_open=True), default=0.1, show_default=True,
+@click.option("--tendon-fraction", type=FiniteFloat(min=0, max=0.5, max_open=True), default=0.1, show_default=True,
               help="Tets with harmonic coordinate u < F or u > 1-F are tendon (region 1).")
 @click.option("--tendon", "tendon_mode", type=click.Choice(["fraction", "auto"]), default="fraction", show_default=True,
               help="How tendon tets are chosen: by --tendon-fraction of the harmonic coordinate, or 'auto' by the "
                    "muscle's shape (cross-sections thinner than --tendon-ratio times the belly's).")
-@click.option("--tendon-ratio", type=click.FloatRange(min=0, max=1, min_open=True, max_open=True), default=None,
+@click.option("--tendon-ratio", type=FiniteFloat(min=0, max=1, min_open=True, max_open=True), default=None,
               help=f"With --tendon auto: a cross-section whose radius is under this times the belly's is tendon. "
                    f"Default {DEFAULT_TENDON_RATIO:g}.")
 @click.option("--mesher", type=click.Choice(["tetgen", "ftetwild"]), default="tetgen", show_default=True,
@@ -146,7 +147,7 @@ def _read_input(path: Path, units: str, repair: bool, strict: bool):
 @click.option("--repair", is_flag=True, help="Repair an invalid input surface with MeshFix (pymeshfix) instead of refusing it.")
 @click.option("--enclose", is_flag=True,
               help="Push the cage surface out, locally, until every render vertex is inside it by --enclose-margin (TetGen only).")
-@click.option("--enclose-margin", type=click.FloatRange(min=0, min_open=True), default=None,
+@click.option("--enclose-margin", type=FiniteFloat(min=0, min_open=True), default=None,
               help=f"How far inside the cage every render vertex must be with --enclose, in m. Default {DEFAULT_ENCLOSE_MARGIN:g}.")
 @units_opt
 @overwrite_opt

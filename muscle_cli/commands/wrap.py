@@ -14,7 +14,8 @@ from pathlib import Path
 import click
 import numpy as np
 
-from muscle_cli.commands.options import common, log, overwrite_opt, preview_opt, report_opt, units_opt
+from muscle_cli.commands.options import (FiniteFloat, common, log, overwrite_opt, preview_opt, report_opt,
+                                         units_opt)
 from muscle_cli.errors import ComputeError, InputError
 
 # containment may get worse by this much before the command warns: the cage has fewer degrees of
@@ -60,7 +61,7 @@ def _contain(c: dict) -> dict:
 @click.option("--falloff", "falloff_text", metavar="M|auto|none", default="auto", show_default=True,
               help="Depth (in the cage's units: --units, else its own marker) below the surface at which an "
                    "inner node stops following the sculpt (smoothstep); 'auto' = 1.25 x the depth of the deepest node, 'none' = no falloff.")
-@click.option("--min-dihedral", type=click.FloatRange(min=0, max=60), default=5.0, show_default=True,
+@click.option("--min-dihedral", type=FiniteFloat(min=0, max=60), default=5.0, show_default=True,
               help="A tet whose smallest dihedral angle falls below this (degrees) and below 0.8 of its value "
                    "before the wrap counts as degraded and is repaired, like an inverted one.")
 @click.option("--repair/--no-repair", default=True, show_default=True,
