@@ -240,3 +240,102 @@ def test_usage_errors_are_one_line_with_the_usage_after(args, head, usage):
     r = run_subprocess(*args, cwd=ROOT)    # real stderr: click's block was "Usage: ..." over 4 lines
     assert r.code == 2
     assert r.err.count("\n") == 1 and r.err.startswith(head) and r.err.rstrip().endswith(usage), r.err
+
+
+# --- 17: messages that named no file, or the wrong value -----------------------------------
+def small_cage(path, render=True):
+    """A 2-tet cage VTU (with an embedded 4-vertex render sidecar when ``render``) at ``path``."""
+    from muscle_cli.io.cage import Cage, render_sidecar, write_cage
+    from muscle_cli.io.obj import ObjMesh
+
+    X = np.array([[0, 0, 0], [0.1, 0, 0], [0, 0.1, 0], [0, 0, 0.1], [0.1, 0.1, 0.1]])
+    T = np.array([[0, 1, 2, 3], [1, 2, 3, 4]])
+    T[1] = T[1][[0, 2, 1, 3]] if np.linalg.det(X[T[1][1:]] - X[T[1][0]]) < 0 else T[1]
+    c = Cage(X, T)
+    if render:
+        c.render = ObjMesh.from_triangles(X[:4], np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]))
+        c.embed_tet = np.zeros(4, dtype=np.int64)
+        c.embed_weights = np.eye(4)
+    write_cage(path, c, render_path=render_sidecar(path) if render else None)
+    return c
+
+
+def edit_field(path, name, values):
+    """Rewrite field data ``name`` of the VTU at ``path`` (meshio reads it, our writer writes it)."""
+    import meshio
+
+    from muscle_cli.io.vtu import write_vtu
+
+    m = meshio.read(path)
+    fields = {k: np.asarray(v) for k, v in m.field_data.items()}
+    fields[name] = np.asarray(values, dtype=fields[name].dtype)
+    write_vtu(path, meshio.Mesh(m.points, m.cells, point_data=m.point_data, cell_data=m.cell_data), fields)
+
+
+def test_node_index_out_of_range_names_the_file(cli, tmp_path):
+    cage = tmp_path / "m.vtu"
+    small_cage(cage, render=False)
+    c = tmp_path / "c.json"
+    c.write_text(constraints_with('{"any": [{"nodes": [0]}, {"nodes": [1, 99999]}]}'))
+    r = cli("check", c, "--cage", cage)
+    assert r.code == 2   # before: "constraints[0].select.any[1].nodes: node index 99999 out of range" without the file
+    assert one_line(r).endswith(f"error: {c}: constraints[0].select.any[1].nodes[1]: node index 99999 out of range; "
+                                "expected 0 to 4 (the cage has 5 nodes)")
+
+
+@pytest.mark.parametrize("value, shown", [(-1, "is -1"), (2, "is 2")])
+def test_embed_tet_out_of_range_reports_the_bad_value(cli, tmp_path, value, shown):
+    cage = tmp_path / "m.vtu"
+    small_cage(cage)
+    edit_field(cage, "embed_tet", [0, 0, value, 0])
+    r = cli("check", cage)
+    assert r.code == 2   # before: -1 was "references tet 0" (the max), since negatives wrap in numpy
+    assert one_line(r).endswith(f"{cage}: field data 'embed_tet' of render vertex 2 {shown}; expected a tet index 0 to 1")
+
+
+def test_nan_embedding_weights_refused(cli, tmp_path):
+    cage = tmp_path / "m.vtu"
+    small_cage(cage)
+    w = np.eye(4)
+    w[3, 1] = np.nan
+    edit_field(cage, "embed_weights", w.reshape(-1))
+    r = cli("check", cage)
+    assert r.code == 2 and "field data 'embed_weights' of render vertex 3 is [0.0, nan, 0.0, 1.0]; expected finite " \
+                           "barycentric weights summing to 1" in one_line(r)
+
+
+def test_negative_tet_node_reported_as_itself(cli, tmp_path):
+    import meshio
+
+    p = tmp_path / "neg.vtu"
+    meshio.write(p, meshio.Mesh(np.eye(4)[:, :3] * 0.1, [("tetra", np.array([[0, 1, 2, -1]]))]))
+    r = cli("check", p)
+    assert r.code == 2 and "tet 0 references node -1 but the mesh has 4 points; expected node indices 0 to 3" \
+        in one_line(r)
+
+
+def test_empty_activation_names_the_option(cli, tmp_path):
+    r = cli("simulate", tmp_path / "m.vtu", "--activation", "", "-o", tmp_path / "sim")
+    assert r.code == 2   # before: ".: no such file"
+    assert one_line(r, "simulate").endswith("--activation '': empty; expected a value in [0, 1] or an activation JSON file")
+
+
+@pytest.mark.parametrize("text, line, key", [
+    ('{"version": 1,\n "constraints": [{"name": "a", "type": "hard",\n   "select": {"nodes": [0]},\n'
+     '   "keys": [{"time": 0}, {"time": 1, "time": 2}]}]}\n', 4, "time"),
+    ('{"version": 1,\n "constraints": [],\n "version": 1}\n', 3, "version"),
+    ('{"version": 1, "keys": [{"time": 0, "value": 0}],\n "comment": "a \\"keys\\": b",\n\n "keys": []}', 4, "keys"),
+])
+def test_duplicate_json_keys_refused_with_their_line(cli, tmp_path, text, line, key):
+    p = tmp_path / "d.json"
+    p.write_text(text)
+    r = cli("check", p)
+    assert r.code == 2   # before: accepted, the last value silently kept
+    assert one_line(r).endswith(f"{p} line {line}: duplicate key {key!r} in one object; expected each key once "
+                                "(JSON readers keep only one of them)")
+
+
+def test_same_key_in_sibling_objects_is_fine(cli, tmp_path):
+    p = tmp_path / "ok.json"
+    p.write_text('{"version": 1, "keys": [{"time": 0, "value": 0}, {"time": 1, "value": 1}]}')
+    assert cli("check", p).code == 0

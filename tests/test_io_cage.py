@@ -83,7 +83,7 @@ def test_bare_vtu_from_another_mesher_with_negative_orientation(tmp_path):
     ("mixed", "1 of 5 rest tets are inverted (first is tet 2)"),
     ("flat", "degenerate (zero-volume) rest tet"),
     ("nan", "point 3 has a non-finite coordinate"),
-    ("index", "a tet references node 9 but the mesh has 8 points"),
+    ("index", "tet 0 references node 9 but the mesh has 8 points; expected node indices 0 to 7"),
     ("tri", "no tetra cells (found triangle); expected a tet mesh"),
     ("fibre", "cell data 'fibre' of tet 0 has length"),
     ("region", "cell data 'region' must be 0 (belly) or 1 (tendon); found [7]"),

@@ -108,8 +108,11 @@ def selector_mask(sel, points: np.ndarray, mesh_cache: dict | None = None, units
         d = points - sel.center
         return np.einsum("ij,ij->i", d, d) <= sel.radius * sel.radius
     if sel.kind == "nodes":
-        if sel.nodes.max() >= n:
-            raise InputError(f"{sel.where}: node index {int(sel.nodes.max())} out of range; the cage has {n} nodes")
+        bad = (sel.nodes < 0) | (sel.nodes >= n)   # negative indices would wrap in numpy
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise InputError(f"{sel.source}: {sel.where}[{i}]: node index {int(sel.nodes[i])} out of range; "
+                             f"expected 0 to {n - 1} (the cage has {n} nodes)")
         m = np.zeros(n, dtype=bool)
         m[sel.nodes] = True
         return m

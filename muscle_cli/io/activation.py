@@ -43,6 +43,8 @@ def parse_activation(data, path: str | Path) -> Activation:
 
 def read_activation(spec: str) -> Activation:
     """``spec`` is a number in [0, 1] (constant activation) or the path of an activation JSON."""
+    if not spec.strip():   # Path("") is the current folder: ".: no such file"
+        raise InputError(f"--activation {spec!r}: empty; expected a value in [0, 1] or an activation JSON file")
     try:
         v = float(spec)
     except ValueError:

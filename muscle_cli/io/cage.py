@@ -141,6 +141,21 @@ def write_cage(path: str | Path, cage: Cage, units: str = "m", render_path: str 
         Path(render_path).write_text(cage.render.to_text(units), encoding="utf-8", errors="surrogateescape")
 
 
+def check_embedding(p: Path, et: np.ndarray, ew: np.ndarray, n_tets: int) -> None:
+    """`InputError` naming ``p`` and the first bad render vertex unless every ``et`` (k,) is a
+    tet index in [0, ``n_tets``) (negative ones would wrap in numpy) and every row of ``ew``
+    (k, 4) is finite weights summing to 1 (barycentric)."""
+    bad = np.flatnonzero((et < 0) | (et >= n_tets))
+    if len(bad):
+        raise InputError(f"{p}: field data 'embed_tet' of render vertex {int(bad[0])} is {int(et[bad[0]])}; "
+                         f"expected a tet index 0 to {n_tets - 1}")
+    with np.errstate(invalid="ignore"):
+        bad = np.flatnonzero(~(np.all(np.isfinite(ew), axis=1) & (np.abs(ew.sum(axis=1) - 1) <= 1e-6 * (1 + np.abs(ew).sum(axis=1)))))
+    if len(bad):
+        raise InputError(f"{p}: field data 'embed_weights' of render vertex {int(bad[0])} is "
+                         f"{np.round(ew[bad[0]], 6).tolist()}; expected finite barycentric weights summing to 1")
+
+
 def read_cage(path: str | Path, units: str | None = None, *, with_render: bool = True,
               units_from: str | None = None) -> Cage:
     """Read a cage VTU (any VTU/VTK/MSH with tetra cells) and its render sidecar if present,
@@ -179,8 +194,11 @@ def read_cage(path: str | Path, units: str | None = None, *, with_render: bool =
         raise InputError(f"{p}: points have {pts.shape[1]} coordinates; expected 3")
     check_coordinates(pts, p, "point")
     tets = np.concatenate([m.cells[i].data for i in blocks]).astype(np.int64)
-    if tets.min() < 0 or tets.max() >= len(pts):
-        raise InputError(f"{p}: a tet references node {int(tets.max())} but the mesh has {len(pts)} points")
+    bad = np.flatnonzero(np.any((tets < 0) | (tets >= len(pts)), axis=1))
+    if len(bad):
+        node = next(int(v) for v in tets[bad[0]] if not 0 <= v < len(pts))
+        raise InputError(f"{p}: tet {int(bad[0])} references node {node} but the mesh has {len(pts)} points; "
+                         f"expected node indices 0 to {len(pts) - 1}")
 
     def cell_field(name: str):
         if name not in m.cell_data:
@@ -239,8 +257,7 @@ def read_cage(path: str | Path, units: str | None = None, *, with_render: bool =
         ew = np.asarray(ew, dtype=np.float64).reshape(-1, 4)
         if len(et) != len(ew):
             raise InputError(f"{p}: field data 'embed_tet' has {len(et)} entries but 'embed_weights' {len(ew)}")
-        if len(et) and (et.min() < 0 or et.max() >= len(tets)):
-            raise InputError(f"{p}: field data 'embed_tet' references tet {int(et.max())} but the cage has {len(tets)}")
+        check_embedding(p, et, ew, len(tets))
         render = read_obj(side, units=units)
         if len(render.vertices) != len(et):
             raise InputError(f"{side}: has {len(render.vertices)} vertices but {p} embeds {len(et)}; the sidecar belongs to another cage")

@@ -66,6 +66,7 @@ class Selector:
     mesh: Path | None = None
     distance: float = 0.0
     children: list["Selector"] = field(default_factory=list)
+    source: str = ""          # the file (or option) it was read from, for messages
 
     def describe(self) -> str:
         if self.kind in ("all", "any"):
@@ -239,7 +240,8 @@ def _selector(doc: Doc, v, where: str, scale: float, depth: int = 0) -> Selector
                         radius=doc.number(body["radius"], f"{w}.radius", min=0, strict_min=True) * scale)
     if kind == "nodes":
         doc.list(body, w, nonempty=True)
-        return Selector("nodes", w, nodes=np.array([doc.integer(x, f"{w}[{i}]", min=0) for i, x in enumerate(body)], dtype=np.int64))
+        return Selector("nodes", w, nodes=np.array([doc.integer(x, f"{w}[{i}]", min=0) for i, x in enumerate(body)],
+                                                   dtype=np.int64), source=str(doc.path))
     if kind == "near":
         doc.obj(body, w, required=("mesh", "distance"))
         return Selector("near", w, mesh=doc.file(body["mesh"], f"{w}.mesh"),

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import sys
 from pathlib import Path
 from typing import Any
@@ -108,13 +109,63 @@ class Doc:
         return p
 
 
+_COLON = re.compile(r"\s*:")
+
+
+class _DuplicateKey(Exception):
+    pass
+
+
+def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict:
+    """json's object_pairs_hook: a dict, or `_DuplicateKey` (JSON allows repeated keys, and json
+    keeps the last one silently)."""
+    out = {}
+    for k, v in pairs:
+        if k in out:
+            raise _DuplicateKey(k)
+        out[k] = v
+    return out
+
+
+def duplicate_key_line(text: str, key: str) -> int:
+    """The line (1-based) of the first repeat of ``key`` within one object of the valid JSON
+    ``text``: one pass over its tokens with a stack of the keys seen per open object."""
+    stack: list[set | None] = []
+    i, n = 0, len(text)
+    while i < n:
+        c = text[i]
+        if c == '"':
+            j = i + 1
+            while text[j] != '"':
+                j += 2 if text[j] == "\\" else 1
+            if _COLON.match(text, j + 1) and stack and stack[-1] is not None:
+                k = json.loads(text[i:j + 1])
+                if k == key and k in stack[-1]:
+                    return text.count("\n", 0, i) + 1
+                stack[-1].add(k)
+            i = j + 1
+            continue
+        if c in "{[":
+            stack.append(set() if c == "{" else None)
+        elif c in "}]":
+            stack.pop()
+        i += 1
+    return 0
+
+
 def load_json(path: str | Path) -> Any:
-    """Parse a JSON file; `InputError` with line and column on a syntax error."""
+    """Parse a JSON file; `InputError` with line and column on a syntax error, and with the line
+    of a key repeated in one object."""
     p = Path(path)
     if not p.is_file():
         raise InputError(f"{p}: no such file")
     try:
-        return json.loads(p.read_text(encoding="utf-8"))
+        text = p.read_text(encoding="utf-8")
+        return json.loads(text, object_pairs_hook=_no_duplicates)
+    except _DuplicateKey as e:
+        key = e.args[0]
+        raise InputError(f"{p} line {duplicate_key_line(text, key)}: duplicate key {key!r} in one object; "
+                         "expected each key once (JSON readers keep only one of them)") from None
     except json.JSONDecodeError as e:
         raise InputError(f"{p} line {e.lineno} column {e.colno}: invalid JSON ({e.msg})") from None
     except UnicodeDecodeError:
