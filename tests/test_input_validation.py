@@ -339,3 +339,133 @@ def test_same_key_in_sibling_objects_is_fine(cli, tmp_path):
     p = tmp_path / "ok.json"
     p.write_text('{"version": 1, "keys": [{"time": 0, "value": 0}, {"time": 1, "value": 1}]}')
     assert cli("check", p).code == 0
+
+
+# --- 13: runs that could not finish are refused up front, with the bound and its option -----
+def keyed_constraints(path, last_time):
+    path.write_text(json.dumps({"version": 1, "constraints": [
+        {"name": "fixed", "type": "hard", "select": {"nodes": [0]}},
+        {"name": "pull", "type": "hard", "select": {"nodes": [4]},
+         "keys": [{"time": 0}, {"time": last_time, "translate": [0, 0, 0.01]}]}]}))
+    return path
+
+
+STEPS = "time steps, more than --max-steps 1000000; expected a shorter run or a larger --dt (or raise --max-steps)"
+
+
+def test_place_steps_over_the_bound(cli, tmp_path):
+    r = cli("place", tmp_path / "none.vtu", "--constraints", tmp_path / "none.json", "-o", tmp_path / "p.vtu",
+            "--steps", "1000000000")
+    assert r.code == 2   # refused before any file is read
+    assert one_line(r, "place").endswith("--steps 1000000000: more than --max-steps 1000000; expected fewer steps "
+                                         "(or raise --max-steps)")
+
+
+@pytest.mark.parametrize("last, args, msg", [
+    (1e9, (), "the last key or the ramp's end (1e+09 s) plus --settle is 1e+09 s: at --dt 0.01 s that is 1e+11 " + STEPS),
+    (0.5, ("--dt", "1e-12"), "plus --settle is 0.75 s: at --dt 1e-12 s that is 7.5e+11 " + STEPS),
+    (0.5, ("--settle", "auto"), None),
+    (0.5, ("--duration", "0.2", "--max-steps", "10"), "--duration 0.2 s: at --dt 0.01 s that is 20 time steps, more "
+                                                     "than --max-steps 10"),
+])
+def test_place_run_length_over_the_bound(cli, tmp_path, last, args, msg):
+    cage = tmp_path / "m.vtu"
+    small_cage(cage, render=False)
+    c = keyed_constraints(tmp_path / "c.json", last)
+    if msg is None:   # --settle auto at most 20.5 s: 2,050 steps; with --max-steps 2000 over it
+        args, msg = args + ("--max-steps", "2000"), "plus --settle-max is 20.5 s: at --dt 0.01 s that is 2.05e+03 time"
+    r = cli("place", cage, "--constraints", c, "-o", tmp_path / "p.vtu", *args)
+    assert r.code == 2 and msg in one_line(r, "place"), r.err
+    assert not (tmp_path / "p.vtu").exists()
+
+
+@pytest.mark.parametrize("args, msg", [
+    (("--activation", "ACT"), "the last key is 1e+09 s: at --dt 0.01 s that is 1e+11 " + STEPS),
+    (("--duration", "1", "--dt", "1e-12"), "--duration 1 s: at --dt 1e-12 s that is 1e+12 " + STEPS),
+    (("--duration", "1", "--fps", "1e7"), "--duration 1 s: at --fps 1e+07 that is 1e+07 frames, more than --max-steps"),
+])
+def test_simulate_run_length_over_the_bound(cli, tmp_path, args, msg):
+    act = tmp_path / "act.json"
+    act.write_text(json.dumps({"version": 1, "keys": [{"time": 0, "value": 0}, {"time": 1e9, "value": 1}]}))
+    args = tuple(str(act) if a == "ACT" else a for a in args)
+    r = cli("simulate", tmp_path / "none.vtu", "-o", tmp_path / "sim", *args)
+    assert r.code == 2 and msg in one_line(r, "simulate"), r.err   # before any cage is read
+
+
+@pytest.mark.parametrize("args, msg", [
+    (("--target-tets", "1000000000"), "--target-tets 1000000000 asks for about 1e+09 tets, more than --max-tets 2000000"),
+    (("--max-volume", "1e-15"), "--max-volume 1e-15 m^3 (the surface holds 0.000145 m^3) asks for about 1.45e+11 tets, "
+                                "more than --max-tets 2000000"),
+    (("--target-tets", "200", "--max-tets", "100"), "--target-tets 200 asks for about 200 tets, more than --max-tets 100"),
+])
+def test_tetra_size_over_the_bound(cli, tmp_path, args, msg):
+    r = cli("tetra", SAMPLE / "biceps.obj", "-o", tmp_path / "b.vtu", *args)
+    assert r.code == 2 and msg in one_line(r, "tetra"), r.err
+    assert one_line(r, "tetra").endswith("expected a coarser cage (or raise --max-tets)")
+
+
+# --- 10: outputs that cannot be written: refused before computing ---------------------------
+@pytest.fixture
+def locked(tmp_path):
+    """A folder nobody can create files in, root included (chattr +i; a chmod 555 folder does not
+    stop root, whom these tests often run as)."""
+    d = tmp_path / "locked"
+    d.mkdir()
+    if subprocess.run(["chattr", "+i", str(d)], capture_output=True).returncode != 0:
+        pytest.skip("chattr +i is not available here")
+    yield d
+    subprocess.run(["chattr", "-i", str(d)], capture_output=True)
+
+
+@pytest.mark.parametrize("args, option", [
+    (("brush", SAMPLE / "biceps.obj", "--center", "0,0,0", "--radius", "0.01", "--amount", "0.001", "-o", "OUT/b.obj"),
+     "--output"),
+    (("tetra", SAMPLE / "biceps.obj", "-o", "OUT/sub/b.vtu"), "--output"),
+    (("tetra", SAMPLE / "biceps.obj", "-o", "FREE/b.vtu", "--report", "OUT/r.json"), "--report"),
+    (("simulate", "none.vtu", "-o", "OUT/sim"), "--output"),
+])
+def test_unwritable_output_folder_refused_before_computing(cli, tmp_path, locked, args, option):
+    args = [str(a).replace("OUT", str(locked)).replace("FREE", str(tmp_path)) for a in args]
+    r = cli(*args)
+    assert r.code == 2   # before: "internal error: PermissionError" naming a temp file, after the work
+    target = next(a for a in args if a.startswith(str(locked)))
+    assert f"error: {option} {target}: cannot write in {locked} (Operation not permitted); expected a path in a " \
+           "writable folder" in one_line(r, args[0])
+    assert list(tmp_path.iterdir()) == [locked]
+
+
+def test_output_under_a_file_refused(cli, tmp_path):
+    f = tmp_path / "notes.txt"
+    f.write_text("not a folder")
+    r = cli("brush", SAMPLE / "biceps.obj", "--center", "0,0,0", "--radius", "0.01", "--amount", "0.001",
+            "-o", f / "b.obj")
+    assert r.code == 2   # before: "internal error: FileExistsError"
+    assert one_line(r, "brush").endswith(f"--output {f / 'b.obj'}: cannot write in {f} (not a folder); expected a path "
+                                         "in a writable folder")
+
+
+def test_read_only_sdf_cache_warns_and_builds_in_memory(cli, tmp_path, locked):
+    cage = tmp_path / "m.vtu"
+    small_cage(cage)
+    bone = tmp_path / "bone.obj"
+    bone.write_text("v 0.3 0.3 0.3\nv 0.4 0.3 0.3\nv 0.3 0.4 0.3\nv 0.3 0.3 0.4\n" + TRI[TRI.index("f"):])  # apart
+    r = cli("place", cage, "--constraints", keyed_constraints(tmp_path / "c.json", 0.5), "--bone", bone,
+            "--sdf-cache", locked / "sdf", "-o", tmp_path / "p.vtu", "--steps", "1")
+    assert r.code == 0, r.err   # before: exit 1, "internal error: PermissionError"
+    assert f"--sdf-cache {locked / 'sdf'}: cannot write the SDF there (Operation not permitted); built in memory" in r.err
+    assert (tmp_path / "p.vtu").is_file() and list(locked.iterdir()) == []
+
+
+@pytest.mark.xfail(strict=True, reason="needs the write_failure hook in io/atomic.py (Outputs.write/commit), "
+                                       "which another branch owns")
+def test_write_failure_at_the_end_names_the_output(tmp_path):
+    """A file-size limit (ulimit -f) hits while writing: exit 1 naming the output, not its temp."""
+    import resource
+
+    out = tmp_path / "b.obj"
+    p = subprocess.run([sys.executable, "-m", "muscle_cli", "brush", str(SAMPLE / "biceps.obj"), "--center", "0,0,0",
+                        "--radius", "0.01", "--amount", "0.001", "-o", str(out)], capture_output=True, text=True,
+                       cwd=ROOT, preexec_fn=lambda: resource.setrlimit(resource.RLIMIT_FSIZE, (4096, 4096)))
+    assert p.returncode == 1 and p.stderr.count("\n") == 1, p.stderr
+    assert p.stderr.startswith(f"muscle brush: error: --output {out}: writing failed (File too large)"), p.stderr
+    assert list(tmp_path.iterdir()) == []

@@ -44,6 +44,7 @@ def command(input_path, output, center, radius, amount, direction, falloff, unit
     """
     from muscle_cli.geometry.brush import brush
     from muscle_cli.io.atomic import Outputs
+    from muscle_cli.io.writable import check_writable
     from muscle_cli.io.meshes import read_surface
     from muscle_cli.io.obj import units_scale
     from muscle_cli.io.report import Report
@@ -57,6 +58,7 @@ def command(input_path, output, center, radius, amount, direction, falloff, unit
     outs = Outputs(overwrite=overwrite, inputs=[input_path])
     out = outs.add(output)
     out_rep = outs.add(report_path, option="--report")
+    check_writable(("--output", out), ("--report", out_rep))
     mesh = read_surface(input_path, units, closed=False)
     V2 = brush(mesh.vertices, mesh.triangles, c, radius * s, amount * s, d, falloff)
     moved = np.any(V2 != mesh.vertices, axis=1)

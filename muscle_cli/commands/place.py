@@ -17,8 +17,8 @@ from pathlib import Path
 import click
 import numpy as np
 
-from muscle_cli.commands.options import (NONNEGATIVE, POISSON, POSITIVE, common, log, overwrite_opt,
-                                         preview_opt, report_opt, units_opt)
+from muscle_cli.commands.options import (NONNEGATIVE, POISSON, POSITIVE, common, count_steps, log,
+                                         max_steps_opt, overwrite_opt, preview_opt, report_opt, units_opt)
 from muscle_cli.errors import ComputeError, InputError
 from muscle_cli.fem.colliders import SDFCollider, SurfaceCollider
 from muscle_cli.fmt import significant
@@ -84,7 +84,7 @@ def tet_volume(x, tets) -> float:
 @click.option("--dt", type=POSITIVE, default=0.01, show_default=True, help="Time step, s.")
 @click.option("--duration", type=POSITIVE, default=None,
               help="Simulated time, s (default: the last key, or the end of --contact-ramp if later, + --settle).")
-@click.option("--steps", type=int, default=None, help="Number of steps (instead of --duration).")
+@click.option("--steps", type=click.IntRange(min=1), default=None, help="Number of steps (instead of --duration).")
 @click.option("--settle", default="0.25", show_default=True, metavar="S|auto",
               help="Time after the last key (or the end of --contact-ramp if later), s; auto: step on until the muscle "
                    "is at rest (--settle-tol), for at most --settle-max s.")
@@ -118,6 +118,7 @@ def tet_volume(x, tets) -> float:
 @click.option("--error-estimate", is_flag=True,
               help="Also estimate each step's local error by step doubling (two half steps from the same state; "
                    "2-3x the solve time): step_doubling_error per step in the report.")
+@max_steps_opt
 @units_opt
 @overwrite_opt
 @report_opt
@@ -126,8 +127,8 @@ def tet_volume(x, tets) -> float:
 def command(cage_path, constraints_path, output, render_out, bones, muscles, material, youngs, poisson, density, dt,
             duration, steps, settle, settle_max, settle_tol, fail_on_unsettled, newton, tol, damping_stiffness, damping_mass,
             mass, quasistatic, collision_offset, contact_stiffness, contact_damping, contact_ramp, voxel, sdf_cache,
-            muscle_name, allow_inverted, fail_on_nonconvergence, error_estimate, units, overwrite, report_path,
-            preview_path):
+            muscle_name, allow_inverted, fail_on_nonconvergence, error_estimate, step_limit, units, overwrite,
+            report_path, preview_path):
     """Place a muscle cage: manipulators drive its hard nodes, it deforms elastically and is
     pushed out of bones and other muscles.
 
@@ -141,6 +142,7 @@ def command(cage_path, constraints_path, output, render_out, bones, muscles, mat
           -o build/biceps_placed.vtu --render-out build/biceps_placed.obj --preview build/place.png
     """
     from muscle_cli.io.atomic import Outputs
+    from muscle_cli.io.writable import check_writable
     from muscle_cli.io.cage import Cage, render_sidecar, write_cage
     from muscle_cli.io.constraints import read_constraints
     from muscle_cli.io.meshes import read_cage_file, read_surface
@@ -151,6 +153,10 @@ def command(cage_path, constraints_path, output, render_out, bones, muscles, mat
         raise InputError(f"--newton {newton}: expected at least 1")
     if steps is not None and duration is not None:
         raise InputError("--steps and --duration: give one of them")
+    if steps is not None and steps > step_limit:
+        raise InputError(f"--steps {steps}: more than --max-steps {step_limit}; expected fewer steps (or raise --max-steps)")
+    if duration is not None:
+        count_steps(duration, dt, step_limit, "--duration")
     steps_given = steps
     settle_auto = str(settle).strip().lower() == "auto"
     if settle_auto:
@@ -173,6 +179,7 @@ def command(cage_path, constraints_path, output, render_out, bones, muscles, mat
     out_obj = outs.add(render_out, option="--render-out")
     out_rep = outs.add(report_path, option="--report")
     out_png = outs.add(preview_path, option="--preview")
+    check_writable(("--output", out_vtu), ("--render-out", out_obj), ("--report", out_rep), ("--preview", out_png))
 
     rep = Report("place", units)
     cage = read_cage_file(cage_path, units)
@@ -255,11 +262,12 @@ def command(cage_path, constraints_path, output, render_out, bones, muscles, mat
     # and the contacts that started inside their hull have been eased out to it
     ramping = contact is not None and any(si["vertices"] for si in contact.start_inside)
     quiet_from = max(last_key, contact_ramp if ramping else 0.0)
+    quiet = f"the last key or the ramp's end ({quiet_from:g} s)"
     if settle_auto:
-        max_steps = max(1, int(math.ceil((quiet_from + settle_max) / dt - 1e-9)))
+        max_steps = count_steps(quiet_from + settle_max, dt, step_limit, f"{quiet} plus --settle-max is")
     elif steps is None:
         total = (quiet_from + settle) if duration is None else duration
-        steps = max(1, int(math.ceil(total / dt - 1e-9)))
+        steps = count_steps(total, dt, step_limit, f"{quiet} plus --settle is" if duration is None else "--duration")
     pen_before = contact.penetration(cage.points) if contact else []
     # the muscle's own time scale for the settle criterion (SettleWatch), before the run
     t_freq = time.perf_counter()

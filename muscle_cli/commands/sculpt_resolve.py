@@ -33,6 +33,7 @@ def command(before, after, output, colliders, offset, epsilon, units, overwrite,
     from muscle_cli.geometry.bvh import BVH
     from muscle_cli.geometry.resolve import resolve
     from muscle_cli.io.atomic import Outputs
+    from muscle_cli.io.writable import check_writable
     from muscle_cli.io.meshes import check_same_mesh, read_surface
     from muscle_cli.io.obj import units_scale
     from muscle_cli.io.report import Report
@@ -41,6 +42,7 @@ def command(before, after, output, colliders, offset, epsilon, units, overwrite,
     outs = Outputs(overwrite=overwrite, inputs=[before, after, *colliders])
     out = outs.add(output)
     out_rep = outs.add(report_path, option="--report")
+    check_writable(("--output", out), ("--report", out_rep))
     s1 = read_surface(before, units, closed=False)
     s2 = read_surface(after, units, closed=False)
     check_same_mesh(s1, s2, before, after)

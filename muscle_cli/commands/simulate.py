@@ -15,8 +15,8 @@ from pathlib import Path
 import click
 import numpy as np
 
-from muscle_cli.commands.options import (NONNEGATIVE, POISSON, POSITIVE, common, log, overwrite_opt,
-                                         preview_opt, report_opt, units_opt)
+from muscle_cli.commands.options import (NONNEGATIVE, POISSON, POSITIVE, common, count_steps, log,
+                                         max_steps_opt, overwrite_opt, preview_opt, report_opt, units_opt)
 from muscle_cli.errors import ComputeError, InputError
 from muscle_cli.fmt import significant
 
@@ -57,6 +57,24 @@ def _parse_activation(v, where):
     from muscle_cli.io.activation import read_activation
 
     return read_activation(v)
+
+
+def _plan_frames(cs, act, duration, dt, fps, step_limit):
+    """(duration s, steps, frame step indices) of the run, refused before any mesh is read when
+    over --max-steps: the duration is --duration or the last key of the activations, constraints
+    and bones."""
+    from muscle_cli.simulation import frame_steps, last_key_time
+
+    what = "--duration" if duration is not None else "the last key is"
+    if duration is None:
+        duration = last_key_time(cs, list(act.values()))
+        if duration <= 0:
+            raise InputError("nothing is keyed (activation, constraints, bones); give --duration in s")
+    count_steps(duration, dt, step_limit, what)
+    if duration * fps > step_limit:
+        raise InputError(f"{what} {duration:g} s: at --fps {fps:g} that is {duration * fps:.3g} frames, more than "
+                         f"--max-steps {step_limit}; expected a lower --fps (or raise --max-steps)")
+    return (duration, *frame_steps(duration, dt, fps))
 
 
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
@@ -107,6 +125,7 @@ def _parse_activation(v, where):
 @click.option("--error-estimate", is_flag=True,
               help="Also estimate each step's local error by step doubling (two half steps from the same state; "
                    "2-3x the solve time): step_doubling_error per step in the report.")
+@max_steps_opt
 @units_opt
 @overwrite_opt
 @report_opt
@@ -115,7 +134,8 @@ def _parse_activation(v, where):
 def command(cages, cage_names, constraints_path, activations, output, materials, youngs, tendon_youngs, sigma_max, poisson,
             density, dt, duration, fps, newton, tol, quasistatic, damping_stiffness, damping_mass, bones,
             collision_offset, contact_stiffness, contact_damping, muscle_collisions, voxel, sdf_cache, usd_path,
-            plot_path, allow_inverted, fail_on_nonconvergence, error_estimate, units, overwrite, report_path, preview_path):
+            plot_path, allow_inverted, fail_on_nonconvergence, error_estimate, step_limit, units, overwrite, report_path,
+            preview_path):
     """Simulate the contraction of one or more muscles in one solve.
 
     Each CAGE's current points are its rest shape (a placed or wrapped cage starts unstressed).
@@ -133,11 +153,12 @@ def command(cages, cage_names, constraints_path, activations, output, materials,
           --bone humerus.obj --bone forearm.obj -o sim --usd sim.usdc --preview sheet.png
     """
     from muscle_cli.io.atomic import OutputDir, check_output_path
+    from muscle_cli.io.writable import check_writable
     from muscle_cli.io.constraints import read_constraints
     from muscle_cli.io.meshes import read_cage_file, read_surface
     from muscle_cli.io.report import Report
-    from muscle_cli.simulation import (Body, BoneBody, build_scene, element_fields, element_groups, frame_steps,
-                                       last_key_time, render_embedding, volume)
+    from muscle_cli.simulation import (Body, BoneBody, build_scene, element_fields, element_groups,
+                                       render_embedding, volume)
 
     # every float option's range is its type's (FiniteFloat); what is left is how options combine
     if newton < 1:
@@ -163,6 +184,7 @@ def command(cages, cage_names, constraints_path, activations, output, materials,
         if p is not None and outdir.inside(p) is None:
             check_output_path(p, overwrite=overwrite, inputs=inputs, option=opt)
         extra[opt] = p
+    check_writable(("--output", output), *extra.items())
     if usd_path is not None and Path(usd_path).suffix.lower() not in (".usd", ".usdc", ".usda"):
         raise InputError(f"--usd {usd_path}: expected a .usdc, .usda or .usd file")
     if usd_path is not None:
@@ -170,6 +192,8 @@ def command(cages, cage_names, constraints_path, activations, output, materials,
             import pxr  # noqa: F401
         except ImportError:
             raise InputError("--usd: needs the usd-core package (pip install usd-core)") from None
+
+    duration, steps, frames = _plan_frames(cs, act, duration, dt, fps, step_limit)
 
     # muscles
     bodies = []
@@ -234,14 +258,6 @@ def command(cages, cage_names, constraints_path, activations, output, materials,
             if bname not in given:
                 log.warning("%s: bone %r is keyed but no --bone %s.obj was given: constraints follow it, nothing collides with it",
                             constraints_path, bname, bname)
-
-    # duration and frames
-    last = last_key_time(cs, [a for a in act.values()])
-    if duration is None:
-        if last <= 0:
-            raise InputError("nothing is keyed (activation, constraints, bones); give --duration in s")
-        duration = last
-    steps, frames = frame_steps(duration, dt, fps)
 
     scene = build_scene(bodies, bone_bodies, cs, units=units, offset=collision_offset, stiffness=contact_stiffness,
                         damping=contact_damping, dt=dt, muscle_collisions=muscle_collisions)

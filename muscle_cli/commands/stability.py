@@ -59,6 +59,7 @@ def command(quick, output, json_out, filters, no_extras, keep_dir, overwrite):
     """
     from muscle_cli import stability as S
     from muscle_cli.io.atomic import Outputs
+    from muscle_cli.io.writable import check_writable
 
     try:
         cases = S.select(quick, list(filters), extras=not no_extras)
@@ -69,6 +70,7 @@ def command(quick, output, json_out, filters, no_extras, keep_dir, overwrite):
     outs = Outputs(overwrite=overwrite)
     out_md = outs.add(output, option="--output")
     out_js = outs.add(json_out, option="--json")
+    check_writable(("--output", out_md), ("--json", out_js))
     argv = ["muscle", "stability"] + (["--quick"] if quick else []) + [a for f in filters for a in ("--filter", f)] \
         + (["--no-extras"] if no_extras else []) + (["-o", str(output)] if output else []) \
         + (["--json", str(json_out)] if json_out else [])

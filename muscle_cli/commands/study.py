@@ -58,6 +58,7 @@ def command(scene, sweeps, reference, repeats, time_measure, output, surface, te
       muscle study --spec pipelines/arm.yaml --step placed --sweep newton=1,2,5 -o build/study
     """
     from muscle_cli.io.atomic import OutputDir
+    from muscle_cli.io.writable import check_writable
     from muscle_cli.io.report import Report
     from muscle_cli.study import csv_text, parse_scene, plan_study, run_study, scene_from_spec, table_text
 
@@ -80,6 +81,7 @@ def command(scene, sweeps, reference, repeats, time_measure, output, surface, te
                       tetra_args=tetra_args, quiet_runs=not loud)
     inputs = sc.files() + ([surface] if surface else []) + ([spec_path] if spec_path else [])
     outdir = OutputDir(output, overwrite=overwrite, inputs=inputs)
+    check_writable(("--output", output))
     rep = Report("study", (sc.given("units") or [["m"]])[-1][0])
     for i, f in enumerate(dict.fromkeys(inputs)):
         rep.input(f"scene:{i}", f)

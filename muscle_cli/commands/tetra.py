@@ -14,8 +14,8 @@ from pathlib import Path
 import click
 import numpy as np
 
-from muscle_cli.commands.options import (FiniteFloat, common, log, overwrite_opt, preview_opt, report_opt,
-                                         units_opt)
+from muscle_cli.commands.options import (FiniteFloat, check_tets, common, log, max_tets_opt, overwrite_opt,
+                                         preview_opt, report_opt, units_opt)
 from muscle_cli.errors import ComputeError, InputError
 
 DEFAULT_TARGET = 2000
@@ -149,14 +149,15 @@ def _read_input(path: Path, units: str, repair: bool, strict: bool):
               help="Push the cage surface out, locally, until every render vertex is inside it by --enclose-margin (TetGen only).")
 @click.option("--enclose-margin", type=FiniteFloat(min=0, min_open=True), default=None,
               help=f"How far inside the cage every render vertex must be with --enclose, in m. Default {DEFAULT_ENCLOSE_MARGIN:g}.")
+@max_tets_opt
 @units_opt
 @overwrite_opt
 @report_opt
 @preview_opt
 @common
 def command(surface, output, target_tets, max_volume, min_dihedral, radius_edge, cage_faces, render_path,
-            origin, insertion, tendon_fraction, tendon_mode, tendon_ratio, mesher, repair, enclose, enclose_margin, units, overwrite, report_path,
-            preview_path):
+            origin, insertion, tendon_fraction, tendon_mode, tendon_ratio, mesher, repair, enclose, enclose_margin,
+            tet_limit, units, overwrite, report_path, preview_path):
     """Tet cage, embedded render mesh, fibre field and tendon/belly regions from a surface.
 
     The cage surface is an isotropic remesh of a copy of SURFACE (TetGen keeps every boundary
@@ -175,6 +176,7 @@ def command(surface, output, target_tets, max_volume, min_dihedral, radius_edge,
       muscle tetra sample_data/biceps.obj -o biceps_enclosed.vtu --target-tets 2000 --enclose --enclose-margin 2e-4
     """
     from muscle_cli.io.atomic import Outputs
+    from muscle_cli.io.writable import check_writable
     from muscle_cli.io.cage import Cage, render_sidecar, write_cage
     from muscle_cli.io.report import Report, Timings
 
@@ -198,6 +200,9 @@ def command(surface, output, target_tets, max_volume, min_dihedral, radius_edge,
     ratio = DEFAULT_TENDON_RATIO if tendon_ratio is None else tendon_ratio
     if target_tets is None and max_volume is None and cage_faces is None:
         target_tets = DEFAULT_TARGET
+    for opt, n in (("--target-tets", target_tets), ("--cage-faces", cage_faces)):
+        if n is not None:  # a closed surface of F faces bounds at least about F/2 tets
+            check_tets(n if opt == "--target-tets" else n / 2, tet_limit, f"{opt} {n}")
     sel_o = parse_selector(origin, "--origin") if origin else None
     sel_i = parse_selector(insertion, "--insertion") if insertion else None
     inputs = [surface] + ([Path(render_path)] if render_path else [])
@@ -206,6 +211,7 @@ def command(surface, output, target_tets, max_volume, min_dihedral, radius_edge,
     side = outs.add(render_sidecar(vtu), "--output (render sidecar)")
     rep_p = outs.add(report_path, "--report")
     prev_p = outs.add(preview_path, "--preview")
+    check_writable(("--output", vtu), ("--report", rep_p), ("--preview", prev_p))
     if vtu.suffix.lower() != ".vtu":
         raise InputError(f"--output {vtu}: expected a .vtu file")
 
@@ -223,6 +229,8 @@ def command(surface, output, target_tets, max_volume, min_dihedral, radius_edge,
             render = read_surface(render_path, units, closed=False, what="render surface")
         t0 = lap("read_and_check", t0)
         surf_vol = signed_volume(mesh.vertices, mesh.triangles)
+        if max_volume is not None and not target_tets:  # each tet at most max_volume: at least this many
+            check_tets(surf_vol / max_volume, tet_limit, f"--max-volume {max_volume:g} m^3 (the surface holds {surf_vol:.3g} m^3)")
         from muscle_cli.geometry.diagnose import diagnose, findings
 
         diag = diagnose(mesh.vertices, mesh.triangles)

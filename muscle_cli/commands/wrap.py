@@ -89,6 +89,7 @@ def command(cage_path, s1_path, s2_path, output, falloff_text, min_dihedral, rep
       muscle wrap arm.vtu --from s1.obj --to s2.obj -o arm2.vtu --units cm --falloff 2 --no-repair
     """
     from muscle_cli.io.atomic import Outputs
+    from muscle_cli.io.writable import check_writable
     from muscle_cli.io.cage import Cage, render_sidecar, write_cage
     from muscle_cli.io.meshes import CAGE_FORMATS, check_same_mesh, check_suffix, read_cage_file, read_surface
     from muscle_cli.io.obj import units_scale
@@ -106,6 +107,7 @@ def command(cage_path, s1_path, s2_path, output, falloff_text, min_dihedral, rep
     side = outs.add(render_sidecar(vtu), "--output (render sidecar)")
     rep_p = outs.add(report_path, "--report")
     prev_p = outs.add(preview_path, "--preview")
+    check_writable(("--output", vtu), ("--report", rep_p), ("--preview", prev_p))
     if vtu.suffix.lower() != ".vtu":
         raise InputError(f"--output {vtu}: expected a .vtu file")
 

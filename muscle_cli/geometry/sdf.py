@@ -29,6 +29,7 @@ clamped axes). `load_or_build` caches grids on disk, keyed by the mesh's content
 from __future__ import annotations
 
 import hashlib
+import logging
 import math
 import struct
 from pathlib import Path
@@ -386,7 +387,8 @@ def cache_key(V, T, voxel, padding) -> str:
 def load_or_build(V, T, voxel, padding, cache_dir) -> tuple[GridSDF, bool]:
     """The grid SDF of ``V``, ``T`` at ``voxel``/``padding`` (m) from ``cache_dir`` if there,
     else built and written there atomically (temporary file, then rename). Returns the grid and
-    whether it was a cache hit. An unreadable or mismatching cache file is rebuilt."""
+    whether it was a cache hit. An unreadable or mismatching cache file is rebuilt; a cache folder
+    that cannot be written (read-only, full) is warned about and the grid used from memory."""
     from muscle_cli.io.atomic import atomic_write
 
     key = cache_key(V, T, voxel, padding)
@@ -397,10 +399,14 @@ def load_or_build(V, T, voxel, padding, cache_dir) -> tuple[GridSDF, bool]:
             g = GridSDF.load(path)
             if g.info.get("key") == key:
                 return g, True
-        except InputError:
+        except (InputError, OSError):
             pass
     g = GridSDF.build(V, T, voxel, padding)
     g.info["key"] = key
-    cache_dir.mkdir(parents=True, exist_ok=True)
-    atomic_write(path, g.save)
+    try:
+        cache_dir.mkdir(parents=True, exist_ok=True)
+        atomic_write(path, g.save)
+    except OSError as e:  # a cache is an optimisation: never a reason to fail the command
+        logging.getLogger("muscle_cli").warning("--sdf-cache %s: cannot write the SDF there (%s); built in memory for "
+                                                "this run", cache_dir, e.strerror or type(e).__name__)
     return g, False

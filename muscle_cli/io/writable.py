@@ -1,0 +1,63 @@
+"""Can a command write its outputs? Asked before computing, so that a read-only folder is exit 2
+naming the output at once, not an I/O error after the whole solve; and a write that fails anyway
+(a full disk, a file-size limit) is exit 1 naming the output, not its temporary file.
+
+`check_writable` is called by each command right after it declares its outputs
+(`muscle_cli.io.atomic.Outputs.add`, `OutputDir`); `write_failure` is the error for a write or
+rename that failed at the end.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+from muscle_cli.errors import ComputeError, InputError
+
+
+def existing_folder(path: str | os.PathLike) -> Path:
+    """The folder ``path`` would be written in, or its nearest ancestor that exists (the
+    writers create the missing ones)."""
+    folder = Path(os.path.abspath(path)).parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    return folder
+
+
+def probe_folder(folder: Path) -> str | None:
+    """None if a file can be created in ``folder``, else why not: a real probe (a hidden file
+    made and removed), since permissions alone say nothing for root, read-only mounts, ACLs or
+    immutable folders."""
+    if not folder.is_dir():
+        return "not a folder"
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".muscle-probe-", dir=folder)
+    except OSError as e:
+        return e.strerror or type(e).__name__
+    os.close(fd)
+    os.unlink(probe)
+    return None
+
+
+def check_writable(*outputs: tuple[str, str | os.PathLike | None]) -> None:
+    """`InputError` (exit 2) for the first ``(option, path)`` whose folder cannot take a new file,
+    naming the option, the path and the folder; None paths (options not given) are skipped."""
+    seen: set[Path] = set()
+    for option, path in outputs:
+        if path is None:
+            continue
+        folder = existing_folder(path)
+        if folder in seen:
+            continue
+        why = probe_folder(folder)
+        if why is not None:
+            raise InputError(f"{option} {path}: cannot write in {folder} ({why}); expected a path in a writable folder")
+        seen.add(folder)
+
+
+def write_failure(path: str | os.PathLike, e: OSError, option: str = "--output") -> ComputeError:
+    """The exit-1 error for writing output ``path`` (declared by ``option``) that failed with
+    ``e``, naming the output rather than the temporary file ``e`` names."""
+    return ComputeError(f"{option} {path}: writing failed ({e.strerror or type(e).__name__}); nothing was "
+                        "replaced (free space, a file-size limit (ulimit -f) or permissions?)")
