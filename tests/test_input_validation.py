@@ -469,3 +469,27 @@ def test_write_failure_at_the_end_names_the_output(tmp_path):
     assert p.returncode == 1 and p.stderr.count("\n") == 1, p.stderr
     assert p.stderr.startswith(f"muscle brush: error: --output {out}: writing failed (File too large)"), p.stderr
     assert list(tmp_path.iterdir()) == []
+
+
+# --- 15: check refuses what the commands refuse -------------------------------------------
+@pytest.mark.parametrize("kind", ["sliding", "near"])
+def test_check_reads_the_meshes_a_constraints_file_names(cli, tmp_path, kind):
+    bad = tmp_path / "glide.obj"
+    bad.write_text(TRI.replace("v 0.1 0 0", "v nan 0 0"))
+    sel = '{"near": {"mesh": "glide.obj", "distance": 0.01}}' if kind == "near" else '{"nodes": [0]}'
+    c = tmp_path / "c.json"
+    c.write_text('{"version": 1, "constraints": [{"name": "g", "type": "sliding", "select": ' + sel +
+                 ', "surface": "' + ("glide.obj" if kind == "sliding" else "ok.obj") + '", "stiffness": 100}]}')
+    (tmp_path / "ok.obj").write_text(TRI)
+    r = cli("check", c)
+    assert r.code == 2   # before: "constraints OK", exit 0; place and simulate then refused the mesh
+    assert one_line(r).endswith(f"{bad} line 2: vertex 2 has a non-finite coordinate ('v nan 0 0'); expected finite numbers")
+
+
+def test_check_lists_the_meshes_it_read(cli, tmp_path):
+    (tmp_path / "ok.obj").write_text(TRI)
+    c = tmp_path / "c.json"
+    c.write_text('{"version": 1, "constraints": [{"name": "g", "type": "sliding", "select": {"nodes": [0]}, '
+                 '"surface": "ok.obj", "stiffness": 100}]}')
+    r = cli("check", c)
+    assert r.code == 0 and "  meshes: 1 read and valid (ok.obj)" in r.out, r.err

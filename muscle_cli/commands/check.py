@@ -79,6 +79,24 @@ def check_cage(path: Path, units: str) -> list[str]:
     return lines
 
 
+def load_meshes(cs, cache: dict) -> int:
+    """Read every mesh the constraints ``cs`` name into ``cache`` (path -> ObjMesh), as `place`
+    and `simulate` read them (`muscle_cli.geometry.selectors.selector_mask` for ``near`` meshes,
+    `muscle_cli.fem.constraints.bind_constraints` for sliding surfaces), so that check refuses
+    what they would; returns how many."""
+    from muscle_cli.io.meshes import read_surface
+
+    def near(s):
+        return [s] if s.kind == "near" else [n for ch in s.children for n in near(ch)]
+
+    for c in cs.constraints:
+        named = [(s.mesh, "near mesh") for s in near(c.select)] + ([(c.surface, "sliding surface")] if c.surface else [])
+        for mesh, what in named:
+            if str(mesh) not in cache:
+                cache[str(mesh)] = read_surface(mesh, cs.units, closed=False, what=what)
+    return len(cache)
+
+
 def check_json(path: Path, cage_path: str | None, units: str) -> list[str]:
     from muscle_cli.io.validate import load_json
 
@@ -97,6 +115,8 @@ def check_json(path: Path, cage_path: str | None, units: str) -> list[str]:
 
             cage = read_cage_file(cage_path, units)
         cache: dict = {}
+        if load_meshes(cs, cache):
+            lines.append(f"  meshes: {len(cache)} read and valid ({', '.join(Path(k).name for k in cache)})")
         for c in cs.constraints:
             extra = f", {len(c.keys)} keys to t={c.keys[-1].time:g} s" if c.keys else ""
             if c.bone is not None:
