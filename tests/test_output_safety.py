@@ -282,7 +282,7 @@ def test_read_only_folder_exit_2_before_computing(scene, area, cmd):
                        capture_output=True, text=True, cwd=scene,
                        env=dict(os.environ, HOME=str(area), NUMBA_CACHE_DIR=str(numba)))
     assert p.returncode == 2, p.stderr
-    assert f"{ro} is not writable" in p.stderr and len(p.stderr.strip().splitlines()) == 1, p.stderr
+    assert f"cannot write in {ro} (Permission denied)" in p.stderr and len(p.stderr.strip().splitlines()) == 1, p.stderr
     assert digest(scene) == before
 
 

@@ -3,12 +3,46 @@
 from __future__ import annotations
 
 import logging
+import math
 
 import click
 
+from muscle_cli.errors import InputError
 from muscle_cli.io.obj import UNITS
 
 log = logging.getLogger("muscle_cli")
+
+
+class FiniteFloat(click.FloatRange):
+    """The type of every float option of every command: a finite number in [``min``, ``max``]
+    (``min_open``/``max_open`` leave an end out; None: unbounded). NaN and inf are refused:
+    click's FloatRange lets NaN through every bound, since NaN compares false with everything.
+    The range shows in --help, and a spec's value is checked by the same type (`muscle run`)."""
+
+    name = "float"
+
+    def __init__(self, min: float | None = None, max: float | None = None, *, min_open: bool = False,
+                 max_open: bool = False):
+        super().__init__(min=min, max=max, min_open=min_open, max_open=max_open)
+
+    def convert(self, value, param, ctx):
+        try:
+            x = float(value)
+        except (TypeError, ValueError):
+            x = 0.0  # not a number at all: click's own message below
+        if not math.isfinite(x):
+            within = "" if self.min is None and self.max is None else f" in the range {self._describe_range()}"
+            self.fail(f"{value!r} is not a finite number; expected a finite number{within}", param, ctx)
+        return super().convert(value, param, ctx)
+
+    def _describe_range(self) -> str:
+        return "finite" if self.min is None and self.max is None else super()._describe_range()
+
+
+POSITIVE = FiniteFloat(min=0, min_open=True)   # > 0: moduli, densities, time steps, tolerances
+NONNEGATIVE = FiniteFloat(min=0)               # >= 0: damping, offsets, ramps
+FINITE = FiniteFloat()                         # any finite number (a signed displacement)
+POISSON = FiniteFloat(min=-1, max=0.5, min_open=True, max_open=True)  # a stable isotropic solid
 
 
 def _verbosity(ctx: click.Context, param: click.Parameter, value: int) -> int:
@@ -49,3 +83,34 @@ output_opt = click.option("-o", "--output", "output", type=click.Path(dir_okay=F
 def common(f):
     """-v/-q on every command."""
     return verbose_opt(quiet_opt(f))
+
+
+# Limits: a run that cannot finish in a working day is refused before it starts, with the bound and
+# the option that raises it in the message. 1e6 steps is hours to days of solving at the step
+# rates in benchmarks/RESULTS.md (tens to hundreds of steps/s); 2e6 tets is about 8 GB of sparse
+# Hessian for the solvers and far past any muscle cage we have measured (20,000 tets).
+MAX_STEPS = 1_000_000
+MAX_TETS = 2_000_000
+
+max_steps_opt = click.option("--max-steps", "step_limit", type=click.IntRange(min=1), default=MAX_STEPS,
+                             show_default=True, help="Refuse a run of more time steps (or output frames) than this.")
+max_tets_opt = click.option("--max-tets", "tet_limit", type=click.IntRange(min=20), default=MAX_TETS, show_default=True,
+                            help="Refuse a cage of more tets than this (--target-tets, --cage-faces, or the "
+                                 "surface's volume over --max-volume).")
+
+
+def count_steps(seconds: float, dt: float, step_limit: int, what: str) -> int:
+    """The time steps of ``dt`` s that cover ``seconds`` s (at least 1), or `InputError` naming
+    ``what`` the time is when that is over ``step_limit`` (--max-steps)."""
+    n = seconds / dt
+    if not n <= step_limit:
+        raise InputError(f"{what} {seconds:g} s: at --dt {dt:g} s that is {n:.3g} time steps, more than --max-steps "
+                         f"{step_limit}; expected a shorter run or a larger --dt (or raise --max-steps)")
+    return max(1, math.ceil(n - 1e-9))
+
+
+def check_tets(estimate: float, tet_limit: int, what: str) -> None:
+    """`InputError` when a cage of about ``estimate`` tets (from ``what``) is over ``tet_limit``."""
+    if not estimate <= tet_limit:
+        raise InputError(f"{what} asks for about {estimate:.3g} tets, more than --max-tets {tet_limit}; expected a "
+                         "coarser cage (or raise --max-tets)")

@@ -14,7 +14,8 @@ from pathlib import Path
 import click
 import numpy as np
 
-from muscle_cli.commands.options import common, log, overwrite_opt, preview_opt, report_opt, units_opt
+from muscle_cli.commands.options import (FiniteFloat, check_tets, common, log, max_tets_opt, overwrite_opt,
+                                         preview_opt, report_opt, units_opt)
 from muscle_cli.errors import ComputeError, InputError
 
 DEFAULT_TARGET = 2000
@@ -34,8 +35,9 @@ def parse_selector(text: str, option: str):
 
     try:
         data = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise InputError(f"{option}: invalid JSON selector ({e.msg} at column {e.colno}); expected e.g. "
+    except (json.JSONDecodeError, RecursionError) as e:
+        why = f"{e.msg} at column {e.colno}" if isinstance(e, json.JSONDecodeError) else "nested too deeply"
+        raise InputError(f"{option}: invalid JSON selector ({why}); expected e.g. "
                          '\'{"sphere": {"center": [0, 0, 0], "radius": 0.01}}\'') from None
     return parse(data, option)
 
@@ -101,9 +103,10 @@ def _read_input(path: Path, units: str, repair: bool, strict: bool):
         raw = read_obj(path, units)
         V, T = raw.vertices, raw.triangles
     else:
-        import meshio
+        from muscle_cli.io.meshes import check_header, read_meshio
 
-        mm = meshio.read(path)
+        check_header(path, suf)
+        mm = read_meshio(path, SURFACE_FORMATS[suf])
         V = np.asarray(mm.points, dtype=np.float64)[:, :3] * units_scale(units)
         T = np.concatenate([c.data for c in mm.cells if c.type == "triangle"]).astype(np.int64)
     V2, T2 = repair_surface(V, T, str(path))
@@ -119,11 +122,11 @@ def _read_input(path: Path, units: str, repair: bool, strict: bool):
 @click.option("--target-tets", type=click.IntRange(min=20), default=None,
               help=f"Aim for this many tets (within 15 %%); picks the cage surface's resolution and the volume bound. "
                    f"Default {DEFAULT_TARGET} when neither --max-volume nor --cage-faces is given.")
-@click.option("--max-volume", type=click.FloatRange(min=0, min_open=True), default=None,
+@click.option("--max-volume", type=FiniteFloat(min=0, min_open=True), default=None,
               help="TetGen's volume bound per tet, in m^3 (SI like every option; --units applies to mesh files).")
-@click.option("--min-dihedral", type=click.FloatRange(min=0, max=25), default=10.0, show_default=True,
+@click.option("--min-dihedral", type=FiniteFloat(min=0, max=25), default=10.0, show_default=True,
               help="TetGen's minimum dihedral angle bound, degrees.")
-@click.option("--radius-edge", type=click.FloatRange(min=1.0, min_open=True), default=1.5, show_default=True,
+@click.option("--radius-edge", type=FiniteFloat(min=1.0, min_open=True), default=1.5, show_default=True,
               help="TetGen's radius-edge ratio bound (-q).")
 @click.option("--cage-faces", type=click.IntRange(min=20), default=None,
               help="Isotropically remesh a copy of the surface to about this many triangles first (a cage coarser than the render mesh).")
@@ -131,12 +134,12 @@ def _read_input(path: Path, units: str, repair: bool, strict: bool):
               help="Render mesh to embed (default: the input surface at full resolution).")
 @click.option("--origin", default=None, help='Selector JSON for the origin nodes, e.g. \'{"sphere": {"center": [0, 0, 0], "radius": 0.01}}\' (m).')
 @click.option("--insertion", default=None, help="Selector JSON for the insertion nodes (default for both: the extreme ends along the principal axis).")
-@click.option("--tendon-fraction", type=click.FloatRange(min=0, max=0.5, max_open=True), default=0.1, show_default=True,
+@click.option("--tendon-fraction", type=FiniteFloat(min=0, max=0.5, max_open=True), default=0.1, show_default=True,
               help="Tets with harmonic coordinate u < F or u > 1-F are tendon (region 1).")
 @click.option("--tendon", "tendon_mode", type=click.Choice(["fraction", "auto"]), default="fraction", show_default=True,
               help="How tendon tets are chosen: by --tendon-fraction of the harmonic coordinate, or 'auto' by the "
                    "muscle's shape (cross-sections thinner than --tendon-ratio times the belly's).")
-@click.option("--tendon-ratio", type=click.FloatRange(min=0, max=1, min_open=True, max_open=True), default=None,
+@click.option("--tendon-ratio", type=FiniteFloat(min=0, max=1, min_open=True, max_open=True), default=None,
               help=f"With --tendon auto: a cross-section whose radius is under this times the belly's is tendon. "
                    f"Default {DEFAULT_TENDON_RATIO:g}.")
 @click.option("--mesher", type=click.Choice(["tetgen", "ftetwild"]), default="tetgen", show_default=True,
@@ -144,16 +147,17 @@ def _read_input(path: Path, units: str, repair: bool, strict: bool):
 @click.option("--repair", is_flag=True, help="Repair an invalid input surface with MeshFix (pymeshfix) instead of refusing it.")
 @click.option("--enclose", is_flag=True,
               help="Push the cage surface out, locally, until every render vertex is inside it by --enclose-margin (TetGen only).")
-@click.option("--enclose-margin", type=click.FloatRange(min=0, min_open=True), default=None,
+@click.option("--enclose-margin", type=FiniteFloat(min=0, min_open=True), default=None,
               help=f"How far inside the cage every render vertex must be with --enclose, in m. Default {DEFAULT_ENCLOSE_MARGIN:g}.")
+@max_tets_opt
 @units_opt
 @overwrite_opt
 @report_opt
 @preview_opt
 @common
 def command(surface, output, target_tets, max_volume, min_dihedral, radius_edge, cage_faces, render_path,
-            origin, insertion, tendon_fraction, tendon_mode, tendon_ratio, mesher, repair, enclose, enclose_margin, units, overwrite, report_path,
-            preview_path):
+            origin, insertion, tendon_fraction, tendon_mode, tendon_ratio, mesher, repair, enclose, enclose_margin,
+            tet_limit, units, overwrite, report_path, preview_path):
     """Tet cage, embedded render mesh, fibre field and tendon/belly regions from a surface.
 
     The cage surface is an isotropic remesh of a copy of SURFACE (TetGen keeps every boundary
@@ -195,6 +199,9 @@ def command(surface, output, target_tets, max_volume, min_dihedral, radius_edge,
     ratio = DEFAULT_TENDON_RATIO if tendon_ratio is None else tendon_ratio
     if target_tets is None and max_volume is None and cage_faces is None:
         target_tets = DEFAULT_TARGET
+    for opt, n in (("--target-tets", target_tets), ("--cage-faces", cage_faces)):
+        if n is not None:  # a closed surface of F faces bounds at least about F/2 tets
+            check_tets(n if opt == "--target-tets" else n / 2, tet_limit, f"{opt} {n}")
     sel_o = parse_selector(origin, "--origin") if origin else None
     sel_i = parse_selector(insertion, "--insertion") if insertion else None
     from muscle_cli.io.constraints import selector_files
@@ -222,6 +229,8 @@ def command(surface, output, target_tets, max_volume, min_dihedral, radius_edge,
             render = read_surface(render_path, units, closed=False, what="render surface")
         t0 = lap("read_and_check", t0)
         surf_vol = signed_volume(mesh.vertices, mesh.triangles)
+        if max_volume is not None and not target_tets:  # each tet at most max_volume: at least this many
+            check_tets(surf_vol / max_volume, tet_limit, f"--max-volume {max_volume:g} m^3 (the surface holds {surf_vol:.3g} m^3)")
         from muscle_cli.geometry.diagnose import diagnose, findings
 
         diag = diagnose(mesh.vertices, mesh.triangles)

@@ -112,14 +112,14 @@ def check_kind(path: str | os.PathLike, option: str, *, folder: bool = False) ->
 
 def _check_folder_writable(p: Path, option: str) -> None:
     """The folder ``p`` goes into (or its nearest existing ancestor, where it will be made) must
-    be a folder this process can create files in."""
-    d = p.parent
-    while not os.path.lexists(d) and d != d.parent:
-        d = d.parent
-    if not d.is_dir():
-        raise InputError(f"{option} {p}: {d} is not a folder; expected a path in a folder")
-    if not os.access(d, os.W_OK | os.X_OK):
-        raise InputError(f"{option} {p}: the folder {d} is not writable; expected a folder this user can write to")
+    take a new file: a real probe (`muscle_cli.io.writable.probe_folder`), since permission bits
+    say nothing for root, read-only mounts or immutable folders."""
+    from muscle_cli.io.writable import existing_folder, probe_folder
+
+    d = existing_folder(p)
+    why = probe_folder(d)
+    if why is not None:
+        raise InputError(f"{option} {p}: cannot write in {d} ({why}); expected a path in a writable folder")
 
 
 def _same_file(a: Path, b: Path) -> bool:
@@ -345,10 +345,20 @@ def atomic_write(path: str | os.PathLike, write: Callable[[Path], None], *, over
     try:
         write(tmp_path)
         _publish(tmp_path, p, overwrite=overwrite)
-    except BaseException:
+    except BaseException as e:
         tmp_path.unlink(missing_ok=True)
+        _raise_write_failure(p, e, "--output")
         raise
     return p
+
+
+def _raise_write_failure(final: Path, e: BaseException, option: str) -> None:
+    """An OSError while writing or publishing ``final`` (a full disk, ``ulimit -f``, a folder
+    made read-only meanwhile) becomes the exit-1 error naming the output, not its temp file."""
+    if isinstance(e, OSError):
+        from muscle_cli.io.writable import write_failure
+
+        raise write_failure(final, e, option) from None
 
 
 class Outputs:
@@ -383,9 +393,10 @@ class Outputs:
         tmp_path = _temp_next_to(p)
         try:
             write(tmp_path)
-        except BaseException:
+        except BaseException as e:
             tmp_path.unlink(missing_ok=True)
             self.discard()
+            _raise_write_failure(p, e, self._option(p))
             raise
         self._pending.append((tmp_path, p))
 
@@ -400,7 +411,10 @@ class Outputs:
                     if os.path.lexists(final):
                         raise _appeared(self._option(final), final)
             for tmp, final in self._pending:
-                _publish(tmp, final, overwrite=self.overwrite, option=self._option(final))
+                try:
+                    _publish(tmp, final, overwrite=self.overwrite, option=self._option(final))
+                except OSError as e:
+                    _raise_write_failure(final, e, self._option(final))
                 done.append(final)
         except BaseException:
             self._pending = [pf for pf in self._pending if pf[1] not in done]

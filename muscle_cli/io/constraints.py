@@ -68,6 +68,7 @@ class Selector:
     mesh: Path | None = None
     distance: float = 0.0
     children: list["Selector"] = field(default_factory=list)
+    source: str = ""          # the file (or option) it was read from, for messages
 
     def describe(self) -> str:
         if self.kind in ("all", "any"):
@@ -214,7 +215,14 @@ def apply_pose(X0: np.ndarray, pivot: np.ndarray, R: np.ndarray, T: np.ndarray) 
 
 
 # --- parsing ------------------------------------------------------------------------------
-def _selector(doc: Doc, v, where: str, scale: float) -> Selector:
+# all/any may nest this deep: far more than any scene needs, and far less than Python's recursion
+# limit (evaluating a selector recurses once per level)
+MAX_SELECTOR_DEPTH = 32
+
+
+def _selector(doc: Doc, v, where: str, scale: float, depth: int = 0) -> Selector:
+    if depth > MAX_SELECTOR_DEPTH:
+        raise doc.fail(where, f"selectors nested more than {MAX_SELECTOR_DEPTH} deep; expected a flatter all/any")
     doc.obj(v, where, optional=SELECTOR_KINDS)
     if len(v) != 1:
         raise doc.fail(where, f"expected exactly one of {', '.join(SELECTOR_KINDS)}, got {len(v)} keys")
@@ -234,13 +242,14 @@ def _selector(doc: Doc, v, where: str, scale: float) -> Selector:
                         radius=doc.number(body["radius"], f"{w}.radius", min=0, strict_min=True) * scale)
     if kind == "nodes":
         doc.list(body, w, nonempty=True)
-        return Selector("nodes", w, nodes=np.array([doc.integer(x, f"{w}[{i}]", min=0) for i, x in enumerate(body)], dtype=np.int64))
+        return Selector("nodes", w, nodes=np.array([doc.integer(x, f"{w}[{i}]", min=0) for i, x in enumerate(body)],
+                                                   dtype=np.int64), source=str(doc.path))
     if kind == "near":
         doc.obj(body, w, required=("mesh", "distance"))
         return Selector("near", w, mesh=doc.file(body["mesh"], f"{w}.mesh"),
                         distance=doc.number(body["distance"], f"{w}.distance", min=0) * scale)
     doc.list(body, w, nonempty=True)
-    return Selector(kind, w, children=[_selector(doc, c, f"{w}[{i}]", scale) for i, c in enumerate(body)])
+    return Selector(kind, w, children=[_selector(doc, c, f"{w}[{i}]", scale, depth + 1) for i, c in enumerate(body)])
 
 
 def parse_selector(data, source: str, scale: float = 1.0) -> Selector:

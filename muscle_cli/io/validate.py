@@ -8,12 +8,16 @@ from __future__ import annotations
 
 import json
 import math
+import re
+import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from muscle_cli.errors import InputError
+
+INT64_MAX = 2**63 - 1
 
 
 def _show(v: Any) -> str:
@@ -66,7 +70,10 @@ class Doc:
                strict_min: bool = False) -> float:
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             raise self.fail(where, f"expected a number, got {_kind(v)} {_show(v)}")
-        x = float(v)
+        try:
+            x = float(v)
+        except OverflowError:  # an integer literal of hundreds of digits
+            x = math.inf
         if not math.isfinite(x):
             raise self.fail(where, f"expected a finite number, got {_show(v)}")
         if min is not None and (x < min or (strict_min and x == min)):
@@ -75,11 +82,15 @@ class Doc:
             raise self.fail(where, f"expected a number <= {max:g}, got {_show(v)}")
         return x
 
-    def integer(self, v: Any, where: str, *, min: int | None = None) -> int:
+    def integer(self, v: Any, where: str, *, min: int | None = None, max: int = INT64_MAX) -> int:
+        """An integer in [``min``, ``max``]; ``max`` defaults to the largest int64, which every
+        array index of ours is."""
         if isinstance(v, bool) or not isinstance(v, int):
             raise self.fail(where, f"expected an integer, got {_kind(v)} {_show(v)}")
         if min is not None and v < min:
             raise self.fail(where, f"expected an integer >= {min}, got {v}")
+        if v > max:
+            raise self.fail(where, f"expected an integer <= {max}, got {_show(v)}")
         return int(v)
 
     def vector(self, v: Any, where: str, n: int = 3) -> np.ndarray:
@@ -98,17 +109,70 @@ class Doc:
         return p
 
 
+_COLON = re.compile(r"\s*:")
+
+
+class _DuplicateKey(Exception):
+    pass
+
+
+def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict:
+    """json's object_pairs_hook: a dict, or `_DuplicateKey` (JSON allows repeated keys, and json
+    keeps the last one silently)."""
+    out = {}
+    for k, v in pairs:
+        if k in out:
+            raise _DuplicateKey(k)
+        out[k] = v
+    return out
+
+
+def duplicate_key_line(text: str, key: str) -> int:
+    """The line (1-based) of the first repeat of ``key`` within one object of the valid JSON
+    ``text``: one pass over its tokens with a stack of the keys seen per open object."""
+    stack: list[set | None] = []
+    i, n = 0, len(text)
+    while i < n:
+        c = text[i]
+        if c == '"':
+            j = i + 1
+            while text[j] != '"':
+                j += 2 if text[j] == "\\" else 1
+            if _COLON.match(text, j + 1) and stack and stack[-1] is not None:
+                k = json.loads(text[i:j + 1])
+                if k == key and k in stack[-1]:
+                    return text.count("\n", 0, i) + 1
+                stack[-1].add(k)
+            i = j + 1
+            continue
+        if c in "{[":
+            stack.append(set() if c == "{" else None)
+        elif c in "}]":
+            stack.pop()
+        i += 1
+    return 0
+
+
 def load_json(path: str | Path) -> Any:
-    """Parse a JSON file; `InputError` with line and column on a syntax error."""
+    """Parse a JSON file; `InputError` with line and column on a syntax error, and with the line
+    of a key repeated in one object."""
     p = Path(path)
     if not p.is_file():
         raise InputError(f"{p}: no such file")
     try:
-        return json.loads(p.read_text(encoding="utf-8"))
+        text = p.read_text(encoding="utf-8")
+        return json.loads(text, object_pairs_hook=_no_duplicates)
+    except _DuplicateKey as e:
+        key = e.args[0]
+        raise InputError(f"{p} line {duplicate_key_line(text, key)}: duplicate key {key!r} in one object; "
+                         "expected each key once (JSON readers keep only one of them)") from None
     except json.JSONDecodeError as e:
         raise InputError(f"{p} line {e.lineno} column {e.colno}: invalid JSON ({e.msg})") from None
     except UnicodeDecodeError:
         raise InputError(f"{p}: not a UTF-8 text file; expected JSON") from None
+    except RecursionError:
+        raise InputError(f"{p}: invalid JSON (nested too deeply for Python's parser, about "
+                         f"{sys.getrecursionlimit()} levels); expected a flatter document") from None
 
 
 def check_version(doc: Doc, data: dict, supported: tuple[int, ...] = (1,)) -> int:
