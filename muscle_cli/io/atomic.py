@@ -96,6 +96,11 @@ def check_kind(path: str | os.PathLike, option: str, *, folder: bool = False) ->
         mode = os.stat(p).st_mode                  # follows symlinks: /tmp/link -> /dev/null is a device
     except FileNotFoundError:
         return                                     # absent, or a dangling symlink (replaced, not followed)
+    except NotADirectoryError:                     # a parent is a file: say which
+        from muscle_cli.io.writable import existing_folder
+
+        raise InputError(f"{option} {p}: cannot write in {existing_folder(p)} (not a folder); expected a path "
+                         "in a writable folder") from None
     except OSError as e:
         raise InputError(f"{option} {p}: cannot be examined ({e.strerror}); expected a writable path") from None
     via = " (through a symbolic link)" if p.is_symlink() else ""
