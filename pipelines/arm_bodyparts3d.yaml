@@ -62,9 +62,11 @@ steps:
 
   # 3. placement against the bones: the brachialis held where it arises from the humerus and at
   #    the ulna, each biceps head's origin moved 5 mm up; run until at rest (mass
-  #    damping settles it in seconds). Not against each other: on these meshes, which touch over
-  #    large areas, the muscle-muscle penalty contact does not converge and takes minutes a step
-  #    (issue #14's open point); sculpt-resolve below does stop the sculpt at the neighbours.
+  #    damping settles it in seconds). Not against each other: these scan meshes overlap by up to
+  #    3.4 mm, and pushed apart the long head is squeezed between the brachialis and the humerus
+  #    into gaps narrower than two offset hulls, where the penalty contact does not converge or
+  #    come to rest (issue #14's open point, see the README); sculpt-resolve below does stop the
+  #    sculpt at the neighbours.
   - run: place
     tag: brachialis_placed
     in: ${brachialis.out}
