@@ -491,3 +491,26 @@ def test_check_lists_the_meshes_it_read(cli, tmp_path):
                  '"surface": "ok.obj", "stiffness": 100}]}')
     r = cli("check", c)
     assert r.code == 0 and "  meshes: 1 read and valid (ok.obj)" in r.out, r.err
+
+
+# --- an empty path is no path ----------------------------------------------------------------
+@pytest.mark.parametrize("args, option", [
+    (("tetra", SAMPLE / "biceps.obj", "-o", "OUT/b.vtu", "--report", ""), "--report"),
+    (("place", "CAGE", "--constraints", "", "-o", "OUT/p.vtu"), "--constraints"),
+    (("simulate", "CAGE", "-o", ""), "-o"),
+    (("brush", "", "--center", "0,0,0", "--radius", "0.01", "--amount", "0.001", "-o", "OUT/b.obj"), "IN.obj"),
+    (("check", ""), "FILES"),
+    (("run", ""), "SPEC"),
+])
+def test_empty_path_refused_naming_the_option(cli, tmp_path, args, option):
+    """``""`` for any path (option or argument) is exit 2 naming it, before anything is read or
+    written; before, click's Path took it as the current folder (``--activation ""`` gave ".: no
+    such file", ``--report ""`` "is a folder")."""
+    cage = tmp_path / "c.vtu"
+    cage.write_text("never read")
+    args = [str(a).replace("OUT", str(tmp_path)).replace("CAGE", str(cage)) for a in args]
+    r = cli(*args)
+    assert r.code == 2, r.err
+    line = one_line(r, args[0])
+    assert "an empty path; expected a file or folder path" in line and option in line, line
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c.vtu"]

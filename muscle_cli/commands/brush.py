@@ -6,7 +6,7 @@ from __future__ import annotations
 import click
 import numpy as np
 
-from muscle_cli.commands.options import FINITE, POSITIVE, common, overwrite_opt, report_opt, units_opt
+from muscle_cli.commands.options import FilePath, FINITE, POSITIVE, common, overwrite_opt, report_opt, units_opt
 from muscle_cli.errors import InputError
 
 
@@ -21,8 +21,8 @@ def _vec(text: str, option: str) -> np.ndarray:
 
 
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
-@click.argument("input_path", metavar="IN.obj", type=click.Path(dir_okay=False))
-@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="Sculpted OBJ.")
+@click.argument("input_path", metavar="IN.obj", type=FilePath(dir_okay=False))
+@click.option("-o", "--output", required=True, type=FilePath(dir_okay=False), help="Sculpted OBJ.")
 @click.option("--center", required=True, help="Brush centre X,Y,Z (in --units).")
 @click.option("--radius", required=True, type=POSITIVE, help="Brush radius (in --units).")
 @click.option("--amount", required=True, type=FINITE, help="Displacement at the centre (in --units; negative pushes in).")

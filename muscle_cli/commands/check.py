@@ -12,7 +12,7 @@ from pathlib import Path
 import click
 import numpy as np
 
-from muscle_cli.commands.options import common, units_opt
+from muscle_cli.commands.options import FilePath, common, units_opt
 from muscle_cli.errors import InputError
 from muscle_cli.io.meshes import CAGE_FORMATS, SURFACE_FORMATS
 
@@ -159,8 +159,8 @@ def check_spec(path: Path) -> list[str]:
 
 
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
-@click.argument("files", nargs=-1, required=True, type=click.Path(dir_okay=False))
-@click.option("--cage", "cage_path", type=click.Path(dir_okay=False), default=None,
+@click.argument("files", nargs=-1, required=True, type=FilePath(dir_okay=False))
+@click.option("--cage", "cage_path", type=FilePath(dir_okay=False), default=None,
               help="Evaluate constraint selectors on this cage and print how many nodes each picks.")
 @click.option("--allow-open", is_flag=True, help="Accept open surfaces (default: surfaces must be closed manifolds).")
 @units_opt

@@ -39,6 +39,16 @@ class FiniteFloat(click.FloatRange):
         return "finite" if self.min is None and self.max is None else super()._describe_range()
 
 
+class FilePath(click.Path):
+    """The type of every path option and argument: click's Path that refuses an empty value
+    (``--report ""`` would otherwise resolve to the current folder, ``.``)."""
+
+    def convert(self, value, param, ctx):
+        if isinstance(value, str) and not value.strip():
+            self.fail("an empty path; expected a file or folder path", param, ctx)
+        return super().convert(value, param, ctx)
+
+
 POSITIVE = FiniteFloat(min=0, min_open=True)   # > 0: moduli, densities, time steps, tolerances
 NONNEGATIVE = FiniteFloat(min=0)               # >= 0: damping, offsets, ramps
 FINITE = FiniteFloat()                         # any finite number (a signed displacement)
@@ -72,11 +82,11 @@ overwrite_opt = click.option("--overwrite", is_flag=True, default=False,
 units_opt = click.option("--units", type=click.Choice(list(UNITS)), default=None,
                          help="Length unit of the mesh files; converted to metres inside and back on write. "
                               "Default: what a VTU input says (its field data 'units'), else m.")
-report_opt = click.option("--report", "report_path", type=click.Path(dir_okay=False), default=None,
+report_opt = click.option("--report", "report_path", type=FilePath(dir_okay=False), default=None,
                           help="Write a JSON report of the run here.")
-preview_opt = click.option("--preview", "preview_path", type=click.Path(dir_okay=False), default=None,
+preview_opt = click.option("--preview", "preview_path", type=FilePath(dir_okay=False), default=None,
                            help="Render a PNG preview here (off-screen).")
-output_opt = click.option("-o", "--output", "output", type=click.Path(dir_okay=False), required=True,
+output_opt = click.option("-o", "--output", "output", type=FilePath(dir_okay=False), required=True,
                           help="Output file.")
 
 

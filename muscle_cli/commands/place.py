@@ -17,7 +17,7 @@ from pathlib import Path
 import click
 import numpy as np
 
-from muscle_cli.commands.options import (NONNEGATIVE, POISSON, POSITIVE, common, count_steps, log,
+from muscle_cli.commands.options import (FilePath, NONNEGATIVE, POISSON, POSITIVE, common, count_steps, log,
                                          max_steps_opt, overwrite_opt, preview_opt, report_opt, units_opt)
 from muscle_cli.errors import ComputeError, InputError
 from muscle_cli.fem.colliders import SDFCollider, SurfaceCollider
@@ -68,14 +68,14 @@ def tet_volume(x, tets) -> float:
 
 
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
-@click.argument("cage_path", metavar="CAGE.vtu", type=click.Path(dir_okay=False))
-@click.option("--constraints", "constraints_path", required=True, type=click.Path(dir_okay=False),
+@click.argument("cage_path", metavar="CAGE.vtu", type=FilePath(dir_okay=False))
+@click.option("--constraints", "constraints_path", required=True, type=FilePath(dir_okay=False),
               help="Constraints JSON (hard manipulators, soft, sliding).")
-@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="Placed cage VTU.")
-@click.option("--render-out", type=click.Path(dir_okay=False), default=None,
+@click.option("-o", "--output", required=True, type=FilePath(dir_okay=False), help="Placed cage VTU.")
+@click.option("--render-out", type=FilePath(dir_okay=False), default=None,
               help="The placed render mesh (OBJ, the input's faces/UVs/groups kept).")
-@click.option("--bone", "bones", multiple=True, type=click.Path(dir_okay=False), help="Static bone surface (SDF). Repeatable.")
-@click.option("--muscle", "muscles", multiple=True, type=click.Path(dir_okay=False),
+@click.option("--bone", "bones", multiple=True, type=FilePath(dir_okay=False), help="Static bone surface (SDF). Repeatable.")
+@click.option("--muscle", "muscles", multiple=True, type=FilePath(dir_okay=False),
               help="Another muscle's cage VTU, rigid here (BVH of its render surface). Repeatable.")
 @click.option("--material", type=click.Choice(MATERIALS), default="stvk", show_default=True)
 @click.option("--youngs", type=POSITIVE, default=50e3, show_default=True, help="Young's modulus, Pa.")
@@ -108,7 +108,7 @@ def tet_volume(x, tets) -> float:
               help="Render vertices that start inside a collider's offset hull are eased out to it over this time, s "
                    "(0: the full push at once).")
 @click.option("--voxel", type=POSITIVE, default=None, help="SDF voxel size, m (default: from the bone size).")
-@click.option("--sdf-cache", type=click.Path(file_okay=False), default=None,
+@click.option("--sdf-cache", type=FilePath(file_okay=False), default=None,
               help="Folder of cached bone SDFs (default: $XDG_CACHE_HOME/muscle_cli/sdf).")
 @click.option("--name", "muscle_name", default=None,
               help="This muscle's name for the constraints' \"muscle\" keys (default: the cage file's stem).")

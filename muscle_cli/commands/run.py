@@ -10,11 +10,11 @@ import sys
 
 import click
 
-from muscle_cli.commands.options import common
+from muscle_cli.commands.options import FilePath, common
 
 
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
-@click.argument("spec_path", metavar="SPEC.yaml", type=click.Path(dir_okay=False))
+@click.argument("spec_path", metavar="SPEC.yaml", type=FilePath(dir_okay=False))
 @click.option("--validate", is_flag=True, help="Validate the spec (options, tags, inputs, cycles) and exit: 0 valid, 2 not.")
 @click.option("--dry-run", is_flag=True,
               help="Print the equivalent shell commands in dependency order (bash runs them from this folder) and exit.")

@@ -16,7 +16,7 @@ from pathlib import Path
 import click
 import numpy as np
 
-from muscle_cli.commands.options import (NONNEGATIVE, POISSON, POSITIVE, common, count_steps, log,
+from muscle_cli.commands.options import (FilePath, NONNEGATIVE, POISSON, POSITIVE, common, count_steps, log,
                                          max_steps_opt, overwrite_opt, preview_opt, report_opt, units_opt)
 from muscle_cli.errors import ComputeError, InputError
 from muscle_cli.fmt import significant
@@ -79,14 +79,14 @@ def _plan_frames(cs, act, duration, dt, fps, step_limit):
 
 
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
-@click.argument("cages", metavar="CAGE.vtu [CAGE2.vtu ...]", nargs=-1, required=True, type=click.Path(dir_okay=False))
+@click.argument("cages", metavar="CAGE.vtu [CAGE2.vtu ...]", nargs=-1, required=True, type=FilePath(dir_okay=False))
 @click.option("--name", "cage_names", multiple=True,
               help="Muscle name of each CAGE in order, for the constraints' \"muscle\"/\"to\" keys (default: the file stems). Repeatable.")
-@click.option("--constraints", "constraints_path", type=click.Path(dir_okay=False), default=None,
+@click.option("--constraints", "constraints_path", type=FilePath(dir_okay=False), default=None,
               help="Constraints JSON (hard, soft, sliding; bone keys; fascia ties between muscles).")
 @click.option("--activation", "activations", multiple=True,
               help="Activation curve JSON or a constant in [0, 1]; NAME=... for one muscle. Repeatable. Default 0.")
-@click.option("-o", "--output", required=True, type=click.Path(file_okay=False),
+@click.option("-o", "--output", required=True, type=FilePath(file_okay=False),
               help="Output folder: NAME.pvd + NAME/NAME.####.vtu and .obj frames, report.json.")
 @click.option("--material", "materials", multiple=True,
               help=f"{'|'.join(MATERIALS)}; NAME=... for one muscle. Repeatable. Default muscle.")
@@ -106,7 +106,7 @@ def _plan_frames(cs, act, duration, dt, fps, step_limit):
 @click.option("--quasistatic", is_flag=True, help="Drop inertia and damping (a sequence of equilibria).")
 @click.option("--damping-stiffness", type=NONNEGATIVE, default=0.01, show_default=True, help="Rayleigh beta, s.")
 @click.option("--damping-mass", type=NONNEGATIVE, default=0.0, show_default=True, help="Rayleigh alpha, 1/s.")
-@click.option("--bone", "bones", multiple=True, type=click.Path(dir_okay=False),
+@click.option("--bone", "bones", multiple=True, type=FilePath(dir_okay=False),
               help="Bone surface (SDF); keyed by the constraints file's \"bones\" entry of its file stem. Repeatable.")
 @click.option("--collision-offset", type=NONNEGATIVE, default=0.001, show_default=True, help="Offset hull delta, m.")
 @click.option("--contact-stiffness", type=POSITIVE, default=2000.0, show_default=True, help="Penalty stiffness, N/m per render vertex.")
@@ -114,11 +114,11 @@ def _plan_frames(cs, act, duration, dt, fps, step_limit):
 @click.option("--muscle-collisions/--no-muscle-collisions", default=True, show_default=True,
               help="Collide the muscles with each other (BVH of each render surface, refitted per step).")
 @click.option("--voxel", type=POSITIVE, default=None, help="SDF voxel size, m (default: from the bone size).")
-@click.option("--sdf-cache", type=click.Path(file_okay=False), default=None,
+@click.option("--sdf-cache", type=FilePath(file_okay=False), default=None,
               help="Folder of cached bone SDFs (default: $XDG_CACHE_HOME/muscle_cli/sdf).")
-@click.option("--usd", "usd_path", type=click.Path(dir_okay=False), default=None,
+@click.option("--usd", "usd_path", type=FilePath(dir_okay=False), default=None,
               help="Also write a USD cache (.usdc/.usda) of the render meshes and bones (needs usd-core).")
-@click.option("--plot", "plot_path", type=click.Path(dir_okay=False), default=None,
+@click.option("--plot", "plot_path", type=FilePath(dir_okay=False), default=None,
               help="PNG plot of activation, volume change and fibre stretch against time.")
 @click.option("--allow-inverted", is_flag=True,
               help="Write the result even if tets are inverted at the end (by default that is a failure, exit 1).")

@@ -17,22 +17,22 @@ from pathlib import Path
 
 import click
 
-from muscle_cli.commands.options import common, log, overwrite_opt
+from muscle_cli.commands.options import FilePath, common, log, overwrite_opt
 from muscle_cli.errors import ComputeError, InputError
 
 
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
 @click.option("--quick", is_flag=True,
               help="Only the corners: E 1e3 and 1e9 Pa, nu 0.3 and 0.499, dt 0.01 s (80 matrix cases), plus the extra cases.")
-@click.option("-o", "--output", type=click.Path(dir_okay=False), default=None,
+@click.option("-o", "--output", type=FilePath(dir_okay=False), default=None,
               help="Write the Markdown report here (the repository's is docs/STABILITY.md).")
-@click.option("--json", "json_out", type=click.Path(dir_okay=False), default=None,
+@click.option("--json", "json_out", type=FilePath(dir_okay=False), default=None,
               help="Write every case's row (figures, label, reasons, command line) as JSON here.")
 @click.option("--filter", "filters", multiple=True, metavar="EXPR",
               help="Run only the cases matching KEY=V1|V2,KEY!=V,... (terms ANDed; keys material, E, nu, dt, "
                    "motion, command, kind=matrix|extra, cage, case=GLOB). Repeatable (ANDed).")
 @click.option("--no-extras", is_flag=True, help="Only the matrix, not the extra cases.")
-@click.option("--keep", "keep_dir", type=click.Path(file_okay=False), default=None,
+@click.option("--keep", "keep_dir", type=FilePath(file_okay=False), default=None,
               help="Make the cases' inputs in this folder and keep them (default: a temporary folder).")
 @overwrite_opt
 @common

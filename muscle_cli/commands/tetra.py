@@ -14,7 +14,7 @@ from pathlib import Path
 import click
 import numpy as np
 
-from muscle_cli.commands.options import (FiniteFloat, check_tets, common, log, max_tets_opt, overwrite_opt,
+from muscle_cli.commands.options import (FilePath, FiniteFloat, check_tets, common, log, max_tets_opt, overwrite_opt,
                                          preview_opt, report_opt, units_opt)
 from muscle_cli.errors import ComputeError, InputError
 
@@ -116,8 +116,8 @@ def _read_input(path: Path, units: str, repair: bool, strict: bool):
 
 
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
-@click.argument("surface", type=click.Path(dir_okay=False))
-@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
+@click.argument("surface", type=FilePath(dir_okay=False))
+@click.option("-o", "--output", required=True, type=FilePath(dir_okay=False),
               help="Cage VTU to write; the render mesh goes next to it as NAME.render.obj.")
 @click.option("--target-tets", type=click.IntRange(min=20), default=None,
               help=f"Aim for this many tets (within 15 %%); picks the cage surface's resolution and the volume bound. "
@@ -130,7 +130,7 @@ def _read_input(path: Path, units: str, repair: bool, strict: bool):
               help="TetGen's radius-edge ratio bound (-q).")
 @click.option("--cage-faces", type=click.IntRange(min=20), default=None,
               help="Isotropically remesh a copy of the surface to about this many triangles first (a cage coarser than the render mesh).")
-@click.option("--render", "render_path", type=click.Path(dir_okay=False), default=None,
+@click.option("--render", "render_path", type=FilePath(dir_okay=False), default=None,
               help="Render mesh to embed (default: the input surface at full resolution).")
 @click.option("--origin", default=None, help='Selector JSON for the origin nodes, e.g. \'{"sphere": {"center": [0, 0, 0], "radius": 0.01}}\' (m).')
 @click.option("--insertion", default=None, help="Selector JSON for the insertion nodes (default for both: the extreme ends along the principal axis).")

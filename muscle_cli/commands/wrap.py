@@ -14,7 +14,7 @@ from pathlib import Path
 import click
 import numpy as np
 
-from muscle_cli.commands.options import (FiniteFloat, common, log, overwrite_opt, preview_opt, report_opt,
+from muscle_cli.commands.options import (FilePath, FiniteFloat, common, log, overwrite_opt, preview_opt, report_opt,
                                          units_opt)
 from muscle_cli.errors import ComputeError, InputError
 
@@ -51,12 +51,12 @@ def _contain(c: dict) -> dict:
 
 
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
-@click.argument("cage_path", metavar="CAGE.vtu", type=click.Path(dir_okay=False))
-@click.option("--from", "s1_path", metavar="S1.obj", required=True, type=click.Path(dir_okay=False),
+@click.argument("cage_path", metavar="CAGE.vtu", type=FilePath(dir_okay=False))
+@click.option("--from", "s1_path", metavar="S1.obj", required=True, type=FilePath(dir_okay=False),
               help="The render surface before the sculpt, where CAGE carries it (e.g. place's --render-out).")
-@click.option("--to", "s2_path", metavar="S2.obj", required=True, type=click.Path(dir_okay=False),
+@click.option("--to", "s2_path", metavar="S2.obj", required=True, type=FilePath(dir_okay=False),
               help="The sculpted render surface (same vertices and faces as S1): the new rest shape.")
-@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
+@click.option("-o", "--output", required=True, type=FilePath(dir_okay=False),
               help="New rest cage VTU; S2 goes next to it as NAME.render.obj.")
 @click.option("--falloff", "falloff_text", metavar="M|auto|none", default="auto", show_default=True,
               help="Depth (in the cage's units: --units, else its own marker) below the surface at which an "
