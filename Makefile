@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: setup test test-all demo demo-real bench golden sample clean
+.PHONY: setup lint test test-all demo demo-real bench golden sample clean
 
 setup: $(STAMP)
 
@@ -14,6 +14,10 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test]'
 	touch $(STAMP)
+
+# ruff with pyproject's [tool.ruff] rules (CI runs it before the tests).
+lint: setup
+	$(BIN)/ruff check .
 
 # The fast suite (slow tests excluded by pyproject's addopts).
 test: setup
