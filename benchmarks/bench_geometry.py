@@ -60,12 +60,13 @@ def fmt_rate(x):
 
 
 def run() -> str:
+    import numba
+
     from muscle_cli.geometry import bvh as bvh_mod
-    from muscle_cli.geometry.bvh import BVH
     from muscle_cli.geometry import sdf as sdf_mod
+    from muscle_cli.geometry.bvh import BVH
     from muscle_cli.geometry.sdf import GridSDF, default_voxel
     from muscle_cli.io.meshes import read_surface
-    import numba
 
     out = ["## Geometry queries (issue #5)", ""]
     out.append(f"numba threads: {numba.get_num_threads()} ({numba.threading_layer() if _warm_parallel() else '?'}).")

@@ -43,7 +43,7 @@ def _once(tmp: Path, k: int) -> dict:
         main(["tetra", "-q", str(SRC), "-o", str(out), "--target-tets", str(TARGET), "--report", str(rep)])
     except SystemExit as e:
         if e.code:
-            raise RuntimeError(f"muscle tetra exited {e.code}")
+            raise RuntimeError(f"muscle tetra exited {e.code}") from None
     return json.loads(rep.read_text())
 
 

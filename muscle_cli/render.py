@@ -154,7 +154,7 @@ def place_preview(path: str | Path, render_V0: np.ndarray, render_V1: np.ndarray
                    scalar_bar_args={"title": "penetration (mm)", "color": "black", "fmt": "%.1f",
                                     "position_x": 0.05, "position_y": 0.04, "width": 0.4} if col else None,
                    show_scalar_bar=bool(col))
-        for name, SV, SF, colour in scene:
+        for _name, SV, SF, colour in scene:
             p.add_mesh(_polydata(pv, SV, SF), color=colour, opacity=0.35, smooth_shading=True)
         p.add_text(f"{title} {label}: max penetration {1e3 * float(np.max(d)) if len(d) else 0:.2f} mm, "
                    f"{int(np.count_nonzero(d > 0))} vertices inside",
@@ -199,7 +199,7 @@ def simulate_sheet(path: str | Path, frames: list, *, title: str = "", cols: int
     for k, (t, items, bones) in enumerate(frames):
         p.subplot(k // ncols, k % ncols)
         p.set_background(BACKGROUND)
-        for name, V, F in bones:
+        for _name, V, F in bones:
             p.add_mesh(_polydata(pv, V, F), color=BONE, opacity=0.45, smooth_shading=True)
         label = []
         for name, V, F, a in items:

@@ -67,7 +67,7 @@ class StepFailed(MuscleError):
         self.exit_code = exit_code
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def code_version() -> str:
     """muscle_cli's version + a hash of its source files + the numerical libraries' versions.
     Computed once per process."""

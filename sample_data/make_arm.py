@@ -1042,7 +1042,6 @@ def generate(outdir, log=print):
     bic = build_biceps(tip, delta)
     Tc = bic.triangles()
     check_closed_manifold(bic.V, Tc, "biceps")
-    bicm = tri(bic.V, Tc)
     log(f"biceps: {len(Tc)} triangles, belly offset {delta * 1e3:.3f} mm "
         f"({time.perf_counter() - t0:.1f} s)")
 

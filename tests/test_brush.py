@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from conftest import SAMPLE
+
 from muscle_cli.geometry.brush import brush, falloff_weights, vertex_normals
 from muscle_cli.io.obj import read_obj
 

@@ -459,6 +459,7 @@ def test_bad_inputs():
 @pytest.mark.slow
 def test_humerus_against_brute_force():
     from conftest import SAMPLE
+
     from muscle_cli.io.meshes import read_surface
 
     h = read_surface(SAMPLE / "humerus.obj")

@@ -6,10 +6,9 @@ import subprocess
 import sys
 
 import pytest
+from conftest import run_subprocess
 
 from muscle_cli.cli import COMMANDS
-from conftest import ROOT, run_subprocess
-
 
 
 def test_help_lists_every_subcommand(cli):

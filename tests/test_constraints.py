@@ -10,8 +10,13 @@ import pytest
 from muscle_cli.errors import InputError
 from muscle_cli.geometry.selectors import closest_points_on_triangles, select_nodes, selector_mask, within_distance
 from muscle_cli.io.activation import parse_activation, read_activation
-from muscle_cli.io.constraints import (apply_pose, euler_xyz_to_quat, manipulator_pose, parse_constraints,
-                                       quat_to_matrix, read_constraints)
+from muscle_cli.io.constraints import (
+    apply_pose,
+    euler_xyz_to_quat,
+    manipulator_pose,
+    quat_to_matrix,
+    read_constraints,
+)
 
 GOOD = {"version": 1, "constraints": [
     {"name": "origin", "type": "hard", "select": {"box": {"min": [-1, -1, -1], "max": [1, 1, 0.01]}}},

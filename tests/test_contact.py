@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from meshgen import box_tets
+
 from muscle_cli.fem.contact import ContactTerm
 from muscle_cli.fem.integrate import ElementGroup, Solver, SolverOptions
 from muscle_cli.fem.materials import element_params, material_id
@@ -160,7 +160,7 @@ def test_lazy_contact_equals_querying_every_vertex():
     for step in range(30):
         t1 = 0.01 * (step + 1)
         term.begin_step(x, 0.01, t1)
-        for trial in range(3):
+        for _trial in range(3):
             xt = x.copy()
             xt[:n0] += rng.normal(scale=4e-4, size=(n0, 3))     # trial points of the step
             g = np.zeros_like(x)
@@ -347,7 +347,7 @@ def test_contact_on_a_self_intersecting_surface_equals_querying_every_vertex():
     tet, w = _embedded(X, T4, rng, k=2000)
     term = ContactTerm(T4, tet, w, [col], offset=0.002, stiffness=1000.0)
     x = X.copy()
-    for step in range(20):
+    for _step in range(20):
         term.begin_step(x, 0.01)
         for _ in range(3):
             xt = x + rng.normal(scale=2e-4, size=x.shape)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from muscle_cli.errors import InputError
-from muscle_cli.fem.coupling import SLIDING, SOFT, TieTerm, Ties
+from muscle_cli.fem.coupling import SLIDING, SOFT, Ties, TieTerm
 from muscle_cli.geometry.selectors import triangle_barycentric
 from muscle_cli.io.constraints import read_constraints
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.sparse as sp
-
 from meshgen import jittered_grid
+
 from muscle_cli.fem import assembly as A
 from muscle_cli.fem import kernels as K
 from muscle_cli.fem import materials as M

@@ -7,8 +7,8 @@ import math
 
 import numpy as np
 import pytest
-
 from meshgen import box_tets
+
 from muscle_cli.fem import kernels as K
 from muscle_cli.fem.integrate import ElementGroup, Solver, SolverError, SolverOptions
 from muscle_cli.fem.materials import element_params, lumped_mass, material_id, rest_state

@@ -15,10 +15,10 @@ import math
 
 import numpy as np
 import pytest
+from meshgen import jittered_grid
 from scipy.integrate import quad
 from scipy.spatial.transform import Rotation
 
-from meshgen import jittered_grid
 from muscle_cli.fem import kernels as K
 from muscle_cli.fem import materials as M
 

@@ -6,8 +6,8 @@ from __future__ import annotations
 import re
 
 import pytest
-
 from conftest import SAMPLE
+
 from muscle_cli.fmt import significant
 
 

@@ -10,7 +10,6 @@ import sys
 
 import numpy as np
 import pytest
-
 from conftest import ROOT, SAMPLE, run_subprocess
 
 TRI = "v 0 0 0\nv 0.1 0 0\nv 0 0.1 0\nv 0 0 0.1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n"  # closed tetrahedron
@@ -170,7 +169,8 @@ def float_options():
     """(command, option) for every float option of every command."""
     import click
 
-    from muscle_cli.cli import COMMANDS, cli as group
+    from muscle_cli.cli import COMMANDS
+    from muscle_cli.cli import cli as group
 
     out = []
     for name in COMMANDS:

@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import QUAD_CUBE_OBJ
 
 from muscle_cli.errors import InputError
 from muscle_cli.io.obj import ObjMesh, read_obj, write_obj
-
-from conftest import QUAD_CUBE_OBJ
 
 
 def test_quad_obj_reads_faces_uvs_groups(quad_cube):

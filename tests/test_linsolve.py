@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.sparse as sp
-
 from meshgen import box_tets
+
 from muscle_cli.fem import assembly as A
 from muscle_cli.fem.linsolve import LinearSolver, available
 

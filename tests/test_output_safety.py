@@ -28,8 +28,8 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import QUAD_CUBE_OBJ
 
-from conftest import QUAD_CUBE_OBJ, ROOT
 GATE_ENV = "MUSCLE_CLI_TEST_PUBLISH_GATE"   # muscle_cli.io.atomic.GATE_ENV (spelled here so the test also runs on older code)
 
 CONSTRAINTS = {"version": 1, "constraints": [

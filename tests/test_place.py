@@ -6,8 +6,8 @@ import json
 
 import numpy as np
 import pytest
-
 from conftest import SAMPLE
+
 from muscle_cli.io.cage import read_cage
 from muscle_cli.io.constraints import apply_pose, manipulator_pose, read_constraints
 from muscle_cli.io.obj import read_obj

@@ -14,7 +14,6 @@ import sys
 from pathlib import Path
 
 import pytest
-
 from conftest import ROOT
 
 BLOCKS = [[line.strip() for line in b.splitlines() if line.strip() and not line.strip().startswith("#")]

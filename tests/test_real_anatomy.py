@@ -35,7 +35,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import SAMPLE
 
 BP3D = SAMPLE / "bodyparts3d"
@@ -76,9 +75,9 @@ def min_dihedral_deg(X: np.ndarray, T: np.ndarray) -> float:
         a, b = X[T[:, i]], X[T[:, j]]
         e = (b - a) / np.linalg.norm(b - a, axis=1, keepdims=True)
 
-        def perp(p):
-            d = p - a
-            return d - np.einsum("ij,ij->i", d, e)[:, None] * e
+        def perp(p):  # called in this iteration only, so a and e are this iteration's
+            d = p - a  # noqa: B023
+            return d - np.einsum("ij,ij->i", d, e)[:, None] * e  # noqa: B023
 
         u, w = perp(X[T[:, k]]), perp(X[T[:, l]])
         c = np.einsum("ij,ij->i", u, w) / (np.linalg.norm(u, axis=1) * np.linalg.norm(w, axis=1))

@@ -16,7 +16,6 @@ import sys
 from pathlib import Path
 
 import pytest
-
 from conftest import QUAD_CUBE_OBJ, ROOT, SAMPLE
 
 BRUSH = "center: 0.5,0.5,0.5\n    radius: 0.8\n    direction: 0,0,1\n"

@@ -179,6 +179,7 @@ def test_winding_number_fixes_signs_of_a_self_intersecting_mesh():
 
 def test_default_voxel():
     from conftest import SAMPLE
+
     from muscle_cli.io.meshes import read_surface
 
     h = read_surface(SAMPLE / "humerus.obj")
@@ -242,6 +243,7 @@ def test_bad_settings():
 @pytest.mark.slow
 def test_humerus_default_voxel():
     from conftest import SAMPLE
+
     from muscle_cli.io.meshes import read_surface
 
     h = read_surface(SAMPLE / "humerus.obj")

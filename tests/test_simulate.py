@@ -112,7 +112,7 @@ def test_active_fibre_stress_on_one_element(alpha, l):
     stretched by l along its fibre: sigma_max * alpha * f_act(l) (REFERENCES, Blemker 2005)."""
     from muscle_cli.fem import kernels as K
     from muscle_cli.fem.materials import element_params
-    from tests.test_fem_materials import _f_act_ref as f_act   # REFERENCES' f_act, written out
+    from tests.test_fem_materials import _f_act_ref as f_act  # REFERENCES' f_act, written out
 
     smax = 2.0e5
     F = np.diag([l, 1 / np.sqrt(l), 1 / np.sqrt(l)])[None]

@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import SAMPLE
+
 from tests.test_simulate import MAT, bar_cage, ends_json
 
 DAMPED = ["--damping-stiffness", "0.5", "--newton", "30", "--tol", "1e-8", "--tendon-youngs", "1e6"]

@@ -8,7 +8,6 @@ import sys
 
 import numpy as np
 import pytest
-
 from conftest import SAMPLE
 from meshgen import box_tets
 

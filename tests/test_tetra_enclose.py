@@ -7,7 +7,6 @@ import json
 import numpy as np
 import pytest
 import trimesh
-
 from conftest import SAMPLE
 
 from muscle_cli.errors import ComputeError

@@ -15,13 +15,19 @@ from pathlib import Path
 import meshio
 import numpy as np
 import pytest
-
 from conftest import SAMPLE
+
 from muscle_cli.errors import InputError
 from muscle_cli.io.cage import Cage, read_cage, render_sidecar, write_cage
 from muscle_cli.io.obj import UNITS, read_obj
-from muscle_cli.io.units import (BODY_PART_MAX_M, BODY_PART_MIN_M, marker_fields, read_marker, size_warning,
-                                 suggest_units)
+from muscle_cli.io.units import (
+    BODY_PART_MAX_M,
+    BODY_PART_MIN_M,
+    marker_fields,
+    read_marker,
+    size_warning,
+    suggest_units,
+)
 
 REAL = Path(os.environ.get("MUSCLE_REAL_DATA", "/work/shared/real/bodyparts3d"))
 HUMERUS_STL = REAL / "FMA23130.stl"   # right humerus, STL in mm, 307.5 mm along z

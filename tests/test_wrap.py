@@ -6,7 +6,6 @@ import json
 
 import numpy as np
 import pytest
-
 from conftest import SAMPLE
 from meshgen import box_tets
 

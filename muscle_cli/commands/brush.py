@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-
 import click
 import numpy as np
 
-from muscle_cli.commands.options import FilePath, FINITE, POSITIVE, common, overwrite_opt, report_opt, units_opt
+from muscle_cli.commands.options import FINITE, POSITIVE, FilePath, common, overwrite_opt, report_opt, units_opt
 from muscle_cli.errors import InputError
 
 

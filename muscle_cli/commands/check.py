@@ -27,10 +27,9 @@ def _bounds(V: np.ndarray) -> str:
 
 
 def check_surface(path: Path, units: str, allow_open: bool) -> list[str]:
+    from muscle_cli.geometry.diagnose import diagnose, findings
     from muscle_cli.geometry.surface import signed_volume, topology
     from muscle_cli.io.meshes import read_surface
-
-    from muscle_cli.geometry.diagnose import diagnose, findings
 
     m = read_surface(path, units, closed=not allow_open)
     sizes = m.polygon_sizes()

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from muscle_cli.commands.options import FilePath, NONNEGATIVE, common, overwrite_opt, report_opt, units_opt
+from muscle_cli.commands.options import NONNEGATIVE, FilePath, common, overwrite_opt, report_opt, units_opt
 
 
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})

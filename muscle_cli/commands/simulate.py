@@ -16,8 +16,20 @@ from pathlib import Path
 import click
 import numpy as np
 
-from muscle_cli.commands.options import (FilePath, NONNEGATIVE, POISSON, POSITIVE, common, count_steps, log,
-                                         max_steps_opt, overwrite_opt, preview_opt, report_opt, units_opt)
+from muscle_cli.commands.options import (
+    NONNEGATIVE,
+    POISSON,
+    POSITIVE,
+    FilePath,
+    common,
+    count_steps,
+    log,
+    max_steps_opt,
+    overwrite_opt,
+    preview_opt,
+    report_opt,
+    units_opt,
+)
 from muscle_cli.errors import ComputeError, InputError
 from muscle_cli.fmt import significant
 
@@ -157,8 +169,15 @@ def command(cages, cage_names, constraints_path, activations, output, materials,
     from muscle_cli.io.constraints import read_constraints
     from muscle_cli.io.meshes import read_cage_file, read_surface
     from muscle_cli.io.report import Report
-    from muscle_cli.simulation import (Body, BoneBody, build_scene, element_fields, element_groups,
-                                       render_embedding, volume)
+    from muscle_cli.simulation import (
+        Body,
+        BoneBody,
+        build_scene,
+        element_fields,
+        element_groups,
+        render_embedding,
+        volume,
+    )
 
     # every float option's range is its type's (FiniteFloat); what is left is how options combine
     if newton < 1:
@@ -266,8 +285,7 @@ def command(cages, cage_names, constraints_path, activations, output, materials,
     if len(scene.hard_nodes) == 0 and not quasistatic:
         log.warning("no hard constraint applies: the muscles are free")
     groups = element_groups(scene, youngs=youngs, tendon_youngs=tendon_youngs, poisson=poisson, sigma_max=sigma_max)
-    from muscle_cli.fem.integrate import (Solver, SolverError, SolverOptions, check_outcome, run_figures,
-                                          warn_outcome)
+    from muscle_cli.fem.integrate import Solver, SolverError, SolverOptions, check_outcome, run_figures, warn_outcome
 
     opts = SolverOptions(dt=dt, newton=newton, tol=tol, damping_stiffness=damping_stiffness,
                          damping_mass=damping_mass, quasistatic=quasistatic)
@@ -353,10 +371,10 @@ def command(cages, cage_names, constraints_path, activations, output, materials,
 
     t_out = time.perf_counter()
     with outdir:
-        for b, g in zip(bodies, groups):
+        for b, _g in zip(bodies, groups):
             entries = []
             T = b.cage.tets
-            for fi, (step, t, xs, fl, _) in enumerate(snapshots):
+            for fi, (_step, t, xs, fl, _) in enumerate(snapshots):
                 a, lam, vm = fl[bodies.index(b)]
                 xb = xs[b.node_off:b.node_off + len(b.X)]
                 cd = {"activation": a, "stress_vm": vm}

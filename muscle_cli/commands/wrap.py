@@ -14,8 +14,16 @@ from pathlib import Path
 import click
 import numpy as np
 
-from muscle_cli.commands.options import (FilePath, FiniteFloat, common, log, overwrite_opt, preview_opt, report_opt,
-                                         units_opt)
+from muscle_cli.commands.options import (
+    FilePath,
+    FiniteFloat,
+    common,
+    log,
+    overwrite_opt,
+    preview_opt,
+    report_opt,
+    units_opt,
+)
 from muscle_cli.errors import ComputeError, InputError
 
 # containment may get worse by this much before the command warns: the cage has fewer degrees of

@@ -55,7 +55,7 @@ class BoundConstraints:
     summary: list[dict] = field(default_factory=list)
 
     @staticmethod
-    def empty(n: int) -> "BoundConstraints":
+    def empty(n: int) -> BoundConstraints:
         z = np.zeros(0, dtype=np.int64)
         return BoundConstraints(n, z, np.zeros((0, 3)), z, np.zeros(0), np.zeros((0, 3)), z, np.zeros(0), z)
 

@@ -943,7 +943,7 @@ class BVH:
 
     # -- construction -------------------------------------------------------------------------
     @classmethod
-    def build(cls, V, T) -> "BVH":
+    def build(cls, V, T) -> BVH:
         """Tree over ``T`` (t,3) int (indices into ``V``) with positions ``V`` (n,3) float m."""
         V = np.ascontiguousarray(V, dtype=np.float64)
         T = np.ascontiguousarray(T, dtype=np.int64)

@@ -103,8 +103,8 @@ def enclose(V: np.ndarray, F: np.ndarray, P: np.ndarray, margin: float, *, max_i
     reached in ``max_iterations`` or the surface cannot be pushed without folding."""
     from muscle_cli.geometry.bvh import BVH
     from muscle_cli.geometry.remesh import _edges, face_normals
-    from muscle_cli.geometry.surface import signed_volume
     from muscle_cli.geometry.selectors import triangle_barycentric
+    from muscle_cli.geometry.surface import signed_volume
 
     if not margin > 0:
         raise ValueError(f"margin: expected a positive distance, got {margin}")

@@ -659,7 +659,7 @@ def _unit_normals(P: np.ndarray) -> np.ndarray:
     return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
 
 
-def repair_sharp(V: np.ndarray, T: np.ndarray, ref: "_Projector | None" = None, target: float = 10.0,
+def repair_sharp(V: np.ndarray, T: np.ndarray, ref: _Projector | None = None, target: float = 10.0,
                  rounds: int = 12, max_turn_deg: float = 60.0) -> tuple[np.ndarray, np.ndarray]:
     """Mend the few triangles with a corner under ``target`` degrees that a remesh leaves where it
     is constrained (tendon tips, rods a few edges around): a cap (a corner over 120 degrees) has
@@ -870,7 +870,7 @@ def remove_valence3(V: np.ndarray, T: np.ndarray, L: np.ndarray, N: np.ndarray):
     return V, T, L, N, total
 
 
-def clean_slivers(V: np.ndarray, T: np.ndarray, L: np.ndarray, N: np.ndarray, ref: "_Projector | None" = None,
+def clean_slivers(V: np.ndarray, T: np.ndarray, L: np.ndarray, N: np.ndarray, ref: _Projector | None = None,
                   min_angle: float = 15.0, rounds: int = 4) -> tuple[np.ndarray, np.ndarray]:
     """Remove the few bad triangles an isotropic remesh can leave where it is constrained (thin
     tendons, poles): quality flips (caps, an angle near 180 degrees) and collapses of the shortest

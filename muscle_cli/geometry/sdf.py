@@ -244,7 +244,7 @@ class GridSDF:
 
     # -- build ------------------------------------------------------------------------------------
     @classmethod
-    def build(cls, V, T, voxel, padding, bvh: BVH | None = None, band: float | None = None) -> "GridSDF":
+    def build(cls, V, T, voxel, padding, bvh: BVH | None = None, band: float | None = None) -> GridSDF:
         """Grid SDF of the closed, outward mesh ``V`` (n,3) float m, ``T`` (t,3) int: nodes every
         ``voxel`` m over the bounding box grown by ``padding`` m on every side (the node lattice
         is centred on the box, so the covered box is at least that). ``bvh``: a tree already built
@@ -348,7 +348,7 @@ class GridSDF:
                      key=np.array(str(self.info.get("key", "")), dtype=str))
 
     @classmethod
-    def load(cls, path) -> "GridSDF":
+    def load(cls, path) -> GridSDF:
         """Read a grid written by `save`; `InputError` when the file is not one (or of another
         format version)."""
         try:

@@ -66,7 +66,7 @@ class Solid:
     timings: dict = field(default_factory=dict)
     _surfaces: dict = field(default_factory=dict, repr=False)
 
-    def surface(self, r_min: float = 0.0, close: float = 0.0) -> "SolidSurface":
+    def surface(self, r_min: float = 0.0, close: float = 0.0) -> SolidSurface:
         """The outer boundary with every part thinner than ``2 r_min`` (m) thickened to a rod (or
         sheet) ``2 r_min`` thick (`thickened_field`) and every crease narrower than ``2 close``
         (m) filled (`closed_field`); 0, 0: the solid's own boundary. Cached."""

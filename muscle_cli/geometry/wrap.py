@@ -157,7 +157,7 @@ def rigid_part(V1: np.ndarray, V2: np.ndarray, weights: np.ndarray, tol_rel: flo
     inl = w > 0
     it = 0
     R, t = np.eye(3), np.zeros(3)
-    for it in range(1, max_iterations + 1):
+    for it in range(1, max_iterations + 1):  # noqa: B007 (the count is reported after the loop)
         R, t = kabsch(V1[inl], V2[inl], w[inl])
         e = np.linalg.norm(V1 @ R.T + t - V2, axis=1)
         tau = max(tol, _weighted_median(e, w))

@@ -39,8 +39,8 @@ import shutil
 import stat
 import tempfile
 import time
+from collections.abc import Callable, Iterable
 from pathlib import Path
-from typing import Callable, Iterable
 
 from muscle_cli.errors import InputError
 
@@ -252,7 +252,7 @@ def _temp_next_to(p: Path) -> Path:
 # -- publishing ------------------------------------------------------------------------------
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _renameat2():
     try:
         f = ctypes.CDLL(None, use_errno=True).renameat2
@@ -436,7 +436,7 @@ class Outputs:
             tmp.unlink(missing_ok=True)
         self._pending.clear()
 
-    def __enter__(self) -> "Outputs":
+    def __enter__(self) -> Outputs:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
@@ -479,7 +479,7 @@ class OutputDir:
         raise InputError(f"{self.option} {p}: folder exists and was not written by muscle {self.command} (no "
                          f"{self.marker} in it); --overwrite replaces only such a folder: choose another folder")
 
-    def __enter__(self) -> "OutputDir":
+    def __enter__(self) -> OutputDir:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         base, _ = _temp_base(self.path, folder=True)
         self.tmp = Path(tempfile.mkdtemp(prefix=f"{base}{os.getpid()}-", dir=self.path.parent))

@@ -37,7 +37,6 @@ import bisect
 import json
 import math
 import os
-
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -67,7 +66,7 @@ class Selector:
     nodes: np.ndarray | None = None
     mesh: Path | None = None
     distance: float = 0.0
-    children: list["Selector"] = field(default_factory=list)
+    children: list[Selector] = field(default_factory=list)
     source: str = ""          # the file (or option) it was read from, for messages
 
     def describe(self) -> str:

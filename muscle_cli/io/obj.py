@@ -102,7 +102,7 @@ class ObjMesh:
 
     # -- construction ---------------------------------------------------------------------
     @classmethod
-    def from_triangles(cls, vertices: np.ndarray, triangles: np.ndarray, units: str = "m") -> "ObjMesh":
+    def from_triangles(cls, vertices: np.ndarray, triangles: np.ndarray, units: str = "m") -> ObjMesh:
         """A plain triangle mesh. ``vertices`` (n,3) float64 m, ``triangles`` (t,3) int."""
         tri = np.asarray(triangles, dtype=np.int64)
         offsets = np.arange(0, 3 * len(tri) + 1, 3, dtype=np.int64)
@@ -115,7 +115,7 @@ class ObjMesh:
     def polygon_sizes(self) -> np.ndarray:
         return np.diff(self.face_offsets)
 
-    def copy_with(self, vertices: np.ndarray) -> "ObjMesh":
+    def copy_with(self, vertices: np.ndarray) -> ObjMesh:
         """The same mesh (faces, UVs, groups, file template) with new positions (n,3) float64 m."""
         v = np.ascontiguousarray(vertices, dtype=np.float64)
         if v.shape != self.vertices.shape:

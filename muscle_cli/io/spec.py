@@ -232,7 +232,7 @@ def _role(cmd: str, p: click.Parameter) -> str:
     return "value"
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def command_info(name: str) -> CommandInfo:
     """Introspect subcommand ``name`` through the lazy table in `muscle_cli.cli`."""
     from muscle_cli.cli import COMMANDS
