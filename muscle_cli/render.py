@@ -14,7 +14,6 @@ from pathlib import Path
 import numpy as np
 
 BELLY = "#8c3b2a"       # red-brown
-BELLY_DARK = "#4a140c"
 TENDON = "#efe4c4"      # pale cream
 TENDON_DARK = "#b08a2e"
 BELLY_PALE = "#e9c9c0"

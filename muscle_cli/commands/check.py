@@ -16,7 +16,6 @@ from muscle_cli.commands.options import FilePath, common, units_opt
 from muscle_cli.errors import InputError
 from muscle_cli.io.meshes import CAGE_FORMATS, SURFACE_FORMATS
 
-SPEC_SUFFIXES = (".yaml", ".yml")
 KNOWN = {**SURFACE_FORMATS, **CAGE_FORMATS, ".json": "constraints or activation", ".yaml": "pipeline spec",
          ".yml": "pipeline spec"}
 

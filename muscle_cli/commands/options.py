@@ -86,8 +86,6 @@ report_opt = click.option("--report", "report_path", type=FilePath(dir_okay=Fals
                           help="Write a JSON report of the run here.")
 preview_opt = click.option("--preview", "preview_path", type=FilePath(dir_okay=False), default=None,
                            help="Render a PNG preview here (off-screen).")
-output_opt = click.option("-o", "--output", "output", type=FilePath(dir_okay=False), required=True,
-                          help="Output file.")
 
 
 def common(f):

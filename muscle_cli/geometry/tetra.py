@@ -27,8 +27,7 @@ MESHERS = ("tetgen", "ftetwild")
 # tets per h^3 of volume for TetGen quality meshes of a surface remeshed at edge length h
 # (measured on the sample muscles: 3.4 biceps, 4.6 brachialis)
 TETS_PER_H3 = 4.0
-TOLERANCE = 0.15          # the issue's +-15 %
-AIM = 0.08                # stop searching once within +-8 % (margin for the tolerance)
+AIM = 0.08                # stop searching once within +-8 % (margin for the issue's +-15 % tolerance)
 
 
 # --- quality ---------------------------------------------------------------------------------

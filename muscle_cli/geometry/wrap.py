@@ -398,12 +398,6 @@ def quality_summary(x: np.ndarray, T: np.ndarray, measures=None) -> dict:
     }
 
 
-def tet_min_dihedral(x: np.ndarray, T: np.ndarray) -> np.ndarray:
-    """(m,) float64 degrees: the smallest dihedral angle of each tet (0 for a flat tet; of the
-    mirrored shape for an inverted one, which `bad_tets` catches by its volume)."""
-    return tet_measures(x, T)[1]
-
-
 def bad_tets(x_before: np.ndarray, x_after: np.ndarray, T: np.ndarray, min_dihedral: float,
              before=None, after=None) -> np.ndarray:
     """(m,) bool: tets of ``T`` (m,4) that are inverted at ``x_after`` (n,3) m (signed volume
