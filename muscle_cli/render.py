@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from muscle_cli.geometry.tetmesh import tet_triple_products
+
 BELLY = "#8c3b2a"       # red-brown
 TENDON = "#efe4c4"      # pale cream
 TENDON_DARK = "#b08a2e"
@@ -70,7 +72,7 @@ def tetra_preview(path: str | Path, X: np.ndarray, T: np.ndarray, fibre: np.ndar
                                np.full(len(T), pv.CellType.TETRA, dtype=np.uint8), X)
     full.cell_data["region"] = region.astype(float)
     length = float(np.ptp((X - c) @ a))
-    vol = np.abs(np.einsum("ij,ij->i", X[T[:, 1]] - X[T[:, 0]], np.cross(X[T[:, 2]] - X[T[:, 0]], X[T[:, 3]] - X[T[:, 0]]))) / 6
+    vol = np.abs(tet_triple_products(X, T)) / 6
     edge = float(np.cbrt(np.median(vol) * 6 * np.sqrt(2)))
     # glyphs: kept tets within one edge of the cut, drawn on the cut plane facing the camera
     sel = np.flatnonzero(keep & (depth >= -edge))

@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from muscle_cli.errors import InputError
+from muscle_cli.geometry.tetmesh import total_volume
 
 
 @dataclass
@@ -241,8 +242,7 @@ def element_fields(x, X, tets, group, t):
 
 def volume(x, tets) -> float:
     """Signed volume (m^3) of the tets (m,4) at positions x (n,3) m."""
-    a = x[tets[:, 0]]
-    return float(np.einsum("ij,ij->i", x[tets[:, 1]] - a, np.cross(x[tets[:, 2]] - a, x[tets[:, 3]] - a)).sum() / 6.0)
+    return total_volume(x, tets)
 
 
 def last_key_time(cs, activations) -> float:

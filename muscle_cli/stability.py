@@ -85,6 +85,8 @@ from pathlib import Path
 
 import numpy as np
 
+from muscle_cli.geometry.tetmesh import tet_signed_volumes as signed_volumes
+
 MATERIALS = ("stvk", "corotational", "fixed_corotated", "neohookean", "muscle")
 YOUNGS = (1e3, 1e5, 1e7, 1e9)
 POISSON = (0.3, 0.45, 0.49, 0.499)
@@ -298,11 +300,6 @@ def bar_mesh(cells=BAR_CELLS, size=BAR):
     v = signed_volumes(X, T)
     T[v < 0] = T[v < 0][:, [0, 2, 1, 3]]
     return X, T
-
-
-def signed_volumes(X, T):
-    a = X[T[:, 0]]
-    return np.einsum("ij,ij->i", X[T[:, 1]] - a, np.cross(X[T[:, 2]] - a, X[T[:, 3]] - a)) / 6.0
 
 
 def _flatten_one(X, T, ratio):

@@ -41,6 +41,7 @@ from muscle_cli.errors import ComputeError
 from muscle_cli.fem import assembly as A
 from muscle_cli.fem import kernels as K
 from muscle_cli.fem.linsolve import LinearSolver
+from muscle_cli.geometry.triple import triple_product
 
 
 @njit(cache=True)
@@ -49,10 +50,9 @@ def count_inverted(x, tets):
     c = 0
     for e in range(tets.shape[0]):
         a, b, d, f = tets[e, 0], tets[e, 1], tets[e, 2], tets[e, 3]
-        u0, u1, u2 = x[b, 0] - x[a, 0], x[b, 1] - x[a, 1], x[b, 2] - x[a, 2]
-        v0, v1, v2 = x[d, 0] - x[a, 0], x[d, 1] - x[a, 1], x[d, 2] - x[a, 2]
-        w0, w1, w2 = x[f, 0] - x[a, 0], x[f, 1] - x[a, 1], x[f, 2] - x[a, 2]
-        det = u0 * (v1 * w2 - v2 * w1) - u1 * (v0 * w2 - v2 * w0) + u2 * (v0 * w1 - v1 * w0)
+        det = triple_product(x[b, 0] - x[a, 0], x[b, 1] - x[a, 1], x[b, 2] - x[a, 2],
+                             x[d, 0] - x[a, 0], x[d, 1] - x[a, 1], x[d, 2] - x[a, 2],
+                             x[f, 0] - x[a, 0], x[f, 1] - x[a, 1], x[f, 2] - x[a, 2])
         if not det > 0.0:
             c += 1
     return c

@@ -51,6 +51,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from muscle_cli.geometry.triple import triple_product
+
 LEAF_SIZE = 4
 CHUNK = 16
 # On 2 cores a parallel region costs ~10 us to launch; a closest-point query on a 50k-triangle
@@ -495,7 +497,7 @@ def _solid_angle(ax, ay, az, bx, by, bz, cx, cy, cz):
     la = math.sqrt(ax * ax + ay * ay + az * az)
     lb = math.sqrt(bx * bx + by * by + bz * bz)
     lc = math.sqrt(cx * cx + cy * cy + cz * cz)
-    det = ax * (by * cz - bz * cy) - ay * (bx * cz - bz * cx) + az * (bx * cy - by * cx)
+    det = triple_product(ax, ay, az, bx, by, bz, cx, cy, cz)
     den = la * lb * lc + (ax * bx + ay * by + az * bz) * lc + (bx * cx + by * cy + bz * cz) * la \
         + (cx * ax + cy * ay + cz * az) * lb
     return 2.0 * math.atan2(det, den)

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from muscle_cli.errors import ComputeError, InputError
+from muscle_cli.geometry.tetmesh import tet_signed_volumes as tet_volumes
 
 MESHERS = ("tetgen", "ftetwild")
 # tets per h^3 of volume for TetGen quality meshes of a surface remeshed at edge length h
@@ -32,12 +33,6 @@ AIM = 0.08                # stop searching once within +-8 % (margin for the iss
 
 # --- quality ---------------------------------------------------------------------------------
 _FACES = ((1, 2, 3), (0, 3, 2), (0, 1, 3), (0, 2, 1))  # opposite vertex i, outward for positive tets
-
-
-def tet_volumes(X: np.ndarray, T: np.ndarray) -> np.ndarray:
-    """(m,) float64 m^3 signed volumes of tets ``T`` (m,4) int over nodes ``X`` (n,3) m."""
-    a = X[T[:, 0]]
-    return np.einsum("ij,ij->i", X[T[:, 1]] - a, np.cross(X[T[:, 2]] - a, X[T[:, 3]] - a)) / 6.0
 
 
 def dihedral_angles(X: np.ndarray, T: np.ndarray) -> np.ndarray:

@@ -23,6 +23,8 @@ from pathlib import Path
 import numpy as np
 
 from muscle_cli.errors import InputError
+from muscle_cli.geometry.tetmesh import boundary_faces as boundary_faces  # re-exported (cage readers use it)
+from muscle_cli.geometry.tetmesh import tet_signed_volumes as tet_signed_volumes  # re-exported
 from muscle_cli.io.obj import ObjMesh, check_coordinates, read_obj, units_scale
 from muscle_cli.io.units import file_units, marker_fields, read_marker, warn_size
 
@@ -93,22 +95,6 @@ class Cage:
             raise ValueError("cage has no embedding")
         x = self.points if x is None else x
         return np.einsum("kj,kjd->kd", self.embed_weights, x[self.tets[self.embed_tet]])
-
-
-def tet_signed_volumes(X: np.ndarray, tets: np.ndarray) -> np.ndarray:
-    """(m,) float64 m^3: signed volume of each tet of ``tets`` (m,4) over points ``X`` (n,3)."""
-    a = X[tets[:, 0]]
-    return np.einsum("ij,ij->i", X[tets[:, 1]] - a, np.cross(X[tets[:, 2]] - a, X[tets[:, 3]] - a)) / 6.0
-
-
-def boundary_faces(tets: np.ndarray) -> np.ndarray:
-    """(f, 3) int64: the faces used by exactly one tet, wound outward for positive tets."""
-    # faces of tet (0,1,2,3) wound outward when the tet has positive volume
-    local = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]])
-    faces = tets[:, local].reshape(-1, 3)
-    key = np.sort(faces, axis=1)
-    _, inv, cnt = np.unique(key, axis=0, return_inverse=True, return_counts=True)
-    return np.ascontiguousarray(faces[cnt[inv.reshape(-1)] == 1])
 
 
 def write_cage(path: str | Path, cage: Cage, units: str = "m", render_path: str | Path | None = None) -> None:
