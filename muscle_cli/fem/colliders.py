@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from muscle_cli.io.constraints import apply_pose, manipulator_pose
+from muscle_cli.fem.kinematics import apply_pose, manipulator_pose
 
 
 def grid_lipschitz(sdf) -> float:
@@ -43,7 +43,7 @@ def grid_lipschitz(sdf) -> float:
 class SDFCollider:
     """A bone's grid SDF (`muscle_cli.geometry.sdf.GridSDF`), optionally keyed.
 
-    keys : list of `muscle_cli.io.constraints.Key` (empty: static); pivot (3,) m.
+    keys : list of `muscle_cli.fem.kinematics.Key` (empty: static); pivot (3,) m.
     """
 
     def __init__(self, sdf, keys=None, pivot=None):
