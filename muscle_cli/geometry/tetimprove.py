@@ -35,7 +35,7 @@ def _vertex_tets(T: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
 
 def _boundary(T: np.ndarray, n: int):
     """Boundary faces (b,3) outward and the per-node boundary mask."""
-    from muscle_cli.io.cage import boundary_faces
+    from muscle_cli.geometry.tetmesh import boundary_faces
 
     bf = boundary_faces(T)
     mask = np.zeros(n, dtype=bool)

@@ -252,7 +252,7 @@ def wrap_nodes(X: np.ndarray, boundary: np.ndarray, V1: np.ndarray, V2: np.ndarr
 
 def boundary_triangles(T: np.ndarray) -> np.ndarray:
     """(f,3) int64: the faces of the tets ``T`` (m,4) int64 used by exactly one tet, wound
-    outward for positive tets, in tet order: `muscle_cli.io.cage.boundary_faces`, with a 1-D
+    outward for positive tets, in tet order: `muscle_cli.geometry.tetmesh.boundary_faces`, with a 1-D
     sort of int64 face keys instead of a row-wise ``np.unique`` (10x faster on 50,000 tets)."""
     local = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]])
     faces = T[:, local].reshape(-1, 3)
