@@ -1,0 +1,117 @@
+"""Layering (issue 16): the imports of the package run one way. Every module is parsed (ast, so
+function-level imports count as much as module-level ones) and none may import
+
+- `muscle_cli.io` from `muscle_cli.fem` or `muscle_cli.geometry` (they take arrays and objects,
+  not files),
+- `muscle_cli.cli` or `muscle_cli.commands` from `muscle_cli.io` (io knows formats only),
+- `muscle_cli.fem` from `muscle_cli.geometry` (fem may use geometry's queries, not the reverse),
+
+except the pairs in `ALLOWED_TODAY`, each a violation not fixed yet with the reason. A new
+violation fails; so does an entry that no longer occurs (remove it when its import goes).
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+PACKAGE = Path(__file__).resolve().parents[1] / "muscle_cli"
+
+# (importing module, imported module) -> why it is still there
+ALLOWED_TODAY = {
+    ("muscle_cli.fem.constraints", "muscle_cli.io.constraints"):
+        "bind_constraints takes the parsed ConstraintSet, whose dataclasses live in io; moving the "
+        "data model out of io comes with the API's in-memory objects (issue 16)",
+    ("muscle_cli.fem.constraints", "muscle_cli.io.meshes"):
+        "bind_constraints reads the sliding surfaces itself; the caller (simulate, place) should "
+        "pass them in, which changes commands/place.py, owned by the API rewrite",
+    ("muscle_cli.geometry.selectors", "muscle_cli.io.meshes"):
+        "'near' selectors read their mesh by path; passing meshes in changes the callers in "
+        "commands/tetra.py and commands/place.py (the API rewrite's)",
+    ("muscle_cli.geometry.sdf", "muscle_cli.io.atomic"):
+        "load_or_build's on-disk SDF cache writes atomically; it belongs in the workflow layer, "
+        "and its callers are commands/place.py and commands/simulate.py",
+    ("muscle_cli.geometry.wrap", "muscle_cli.fem.integrate"):
+        "the wrap's cage relaxation runs the FEM solver; it moves to the workflow layer with "
+        "the API rewrite (a large move of tested numerics)",
+    ("muscle_cli.geometry.wrap", "muscle_cli.fem.materials"):
+        "the same relaxation: its element parameters",
+    ("muscle_cli.io.spec", "muscle_cli.cli"):
+        "pipeline specs are validated against the click commands' options; the schema should come "
+        "from the workflows' configs, which the API rewrite adds",
+}
+
+
+def _module_name(path: Path) -> str:
+    parts = list(path.relative_to(PACKAGE.parent).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _imported(node: ast.AST, module: str, is_package: bool) -> list[str]:
+    """The modules an import statement names (for ``from m import a``: m and m.a, since a may be a
+    submodule); relative imports resolved against ``module``."""
+    if isinstance(node, ast.Import):
+        return [a.name for a in node.names]
+    if not isinstance(node, ast.ImportFrom):
+        return []
+    base = node.module or ""
+    if node.level:
+        pkg = module.split(".") if is_package else module.split(".")[:-1]
+        pkg = pkg[:len(pkg) - node.level + 1]
+        base = ".".join(pkg + ([node.module] if node.module else []))
+    return [base] + [f"{base}.{a.name}" for a in node.names]
+
+
+def imports() -> set[tuple[str, str]]:
+    """Every (importing module, imported name) pair in the package."""
+    out = set()
+    for path in sorted(PACKAGE.rglob("*.py")):
+        module = _module_name(path)
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"), str(path))):
+            out.update((module, name) for name in _imported(node, module, path.name == "__init__.py"))
+    return out
+
+
+def _under(name: str, prefix: str) -> bool:
+    return name == prefix or name.startswith(prefix + ".")
+
+
+def forbidden(importer: str, imported: str) -> bool:
+    if _under(importer, "muscle_cli.fem") or _under(importer, "muscle_cli.geometry"):
+        if _under(imported, "muscle_cli.io"):
+            return True
+    if _under(importer, "muscle_cli.io"):
+        if _under(imported, "muscle_cli.cli") or _under(imported, "muscle_cli.commands"):
+            return True
+    return _under(importer, "muscle_cli.geometry") and _under(imported, "muscle_cli.fem")
+
+
+def violations() -> set[tuple[str, str]]:
+    """(importing module, imported module) for every forbidden import, the imported side cut to
+    the module (``from muscle_cli.io.meshes import read_surface`` is muscle_cli.io.meshes)."""
+    modules = {_module_name(p) for p in PACKAGE.rglob("*.py")}
+    out = set()
+    for importer, name in imports():
+        if forbidden(importer, name) and name in modules:
+            out.add((importer, name))
+    return out
+
+
+def test_the_walk_sees_function_level_and_relative_imports():
+    found = imports()
+    # a function-level import (io.spec.step_types) and a module-level one
+    assert ("muscle_cli.io.spec", "muscle_cli.cli") in found
+    assert ("muscle_cli.fem.constraints", "muscle_cli.geometry.selectors") in found
+    tree = ast.parse("from . import meshes\nfrom ..fem import kinematics")
+    names = [n for node in tree.body for n in _imported(node, "muscle_cli.io.cage", False)]
+    assert "muscle_cli.io.meshes" in names and "muscle_cli.fem.kinematics" in names
+
+
+def test_no_new_layering_violations():
+    new = sorted(violations() - set(ALLOWED_TODAY))
+    assert not new, "imports against the layering (issue 16): " + ", ".join(f"{a} -> {b}" for a, b in new)
+
+
+def test_allowed_today_has_no_stale_entries():
+    stale = sorted(set(ALLOWED_TODAY) - violations())
+    assert not stale, "fixed, so remove from ALLOWED_TODAY: " + ", ".join(f"{a} -> {b}" for a, b in stale)
