@@ -9,6 +9,7 @@ import click
 
 from muscle_cli.errors import InputError
 from muscle_cli.io.obj import UNITS
+from muscle_cli.workflows.config import MAX_STEPS, MAX_TETS, check_tets, count_steps  # noqa: F401 (re-exported)
 
 log = logging.getLogger("muscle_cli")
 
@@ -47,6 +48,17 @@ class FilePath(click.Path):
         if isinstance(value, str) and not value.strip():
             self.fail("an empty path; expected a file or folder path", param, ctx)
         return super().convert(value, param, ctx)
+
+
+def config_type(cls, name: str) -> click.ParamType:
+    """The click type of field ``name`` of a workflow config class ``cls`` (FiniteFloat, or IntRange
+    for an integer field), from the field's `Range`: the CLI and the API accept the same values."""
+    from muscle_cli.workflows.config import field_range
+
+    r = field_range(cls, name)
+    if r.integer:
+        return click.IntRange(min=r.min, max=r.max, min_open=r.min_open, max_open=r.max_open)
+    return FiniteFloat(r.min, r.max, min_open=r.min_open, max_open=r.max_open)
 
 
 POSITIVE = FiniteFloat(min=0, min_open=True)   # > 0: moduli, densities, time steps, tolerances
@@ -95,32 +107,9 @@ def common(f):
     return verbose_opt(quiet_opt(f))
 
 
-# Limits: a run that cannot finish in a working day is refused before it starts, with the bound and
-# the option that raises it in the message. 1e6 steps is hours to days of solving at the step
-# rates in benchmarks/RESULTS.md (tens to hundreds of steps/s); 2e6 tets is about 8 GB of sparse
-# Hessian for the solvers and far past any muscle cage we have measured (20,000 tets).
-MAX_STEPS = 1_000_000
-MAX_TETS = 2_000_000
-
+# the limits (MAX_STEPS, MAX_TETS and their checks) are the workflows' (muscle_cli.workflows.config)
 max_steps_opt = click.option("--max-steps", "step_limit", type=click.IntRange(min=1), default=MAX_STEPS,
                              show_default=True, help="Refuse a run of more time steps (or output frames) than this.")
 max_tets_opt = click.option("--max-tets", "tet_limit", type=click.IntRange(min=20), default=MAX_TETS, show_default=True,
                             help="Refuse a cage of more tets than this (--target-tets, --cage-faces, or the "
                                  "surface's volume over --max-volume).")
-
-
-def count_steps(seconds: float, dt: float, step_limit: int, what: str) -> int:
-    """The time steps of ``dt`` s that cover ``seconds`` s (at least 1), or `InputError` naming
-    ``what`` the time is when that is over ``step_limit`` (--max-steps)."""
-    n = seconds / dt
-    if not n <= step_limit:
-        raise InputError(f"{what} {seconds:g} s: at --dt {dt:g} s that is {n:.3g} time steps, more than --max-steps "
-                         f"{step_limit}; expected a shorter run or a larger --dt (or raise --max-steps)")
-    return max(1, math.ceil(n - 1e-9))
-
-
-def check_tets(estimate: float, tet_limit: int, what: str) -> None:
-    """`InputError` when a cage of about ``estimate`` tets (from ``what``) is over ``tet_limit``."""
-    if not estimate <= tet_limit:
-        raise InputError(f"{what} asks for about {estimate:.3g} tets, more than --max-tets {tet_limit}; expected a "
-                         "coarser cage (or raise --max-tets)")
