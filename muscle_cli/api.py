@@ -1,0 +1,24 @@
+"""The Python API: the pipeline steps as functions, for scripts, hython and mayapy.
+
+>>> from muscle_cli import api                                           # doctest: +SKIP
+>>> res = api.tetra("sample_data/biceps.obj", api.TetraConfig(target_tets=400))
+>>> res.cage.points.shape, res.report["tets"]
+
+Each step takes paths or in-memory objects (`Cage`, `ObjMesh`), a typed config validated when it
+is made (`InputError` naming the field), and optional output paths (None: nothing is written; what
+is written goes through the same atomic, non-destructive outputs as the CLI). It returns a result
+dataclass: the objects made, the report as a dict, the files written. Errors are `InputError`
+(bad input, exit 2 on the CLI) and `ComputeError` (a failure while computing, exit 1); messages go
+to the ``muscle_cli`` logger. SI units inside: m, kg, s, Pa.
+"""
+
+from __future__ import annotations
+
+from muscle_cli.errors import ComputeError, InputError
+from muscle_cli.io.cage import Cage, read_cage
+from muscle_cli.io.meshes import read_surface
+from muscle_cli.io.obj import ObjMesh
+from muscle_cli.workflows.tetra import TetraConfig, TetraResult, tetra
+
+__all__ = ["tetra", "TetraConfig", "TetraResult", "Cage", "ObjMesh", "read_cage", "read_surface",
+           "InputError", "ComputeError"]
