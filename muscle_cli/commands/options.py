@@ -7,7 +7,6 @@ import math
 
 import click
 
-from muscle_cli.errors import InputError
 from muscle_cli.io.obj import UNITS
 from muscle_cli.workflows.config import MAX_STEPS, MAX_TETS, check_tets, count_steps  # noqa: F401 (re-exported)
 
