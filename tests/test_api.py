@@ -10,14 +10,12 @@ import os
 import re
 import tempfile
 from dataclasses import fields
-from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import ROOT, SAMPLE
 
-TETS = 150   # a small cage of the sample brachialis: seconds, not minutes
+TETS = 400   # a small cage of the sample biceps: ~20 s a run (the brachialis at 150 tets takes minutes)
 
 
 def readme_api_example() -> str:
@@ -29,15 +27,15 @@ def readme_api_example() -> str:
 
 @pytest.fixture(scope="module")
 def cli_cage(tmp_path_factory):
-    """The CLI's cage of the sample brachialis with the README example's settings."""
+    """The CLI's cage of the sample biceps with the README example's settings."""
     from muscle_cli.cli import main
 
     d = tmp_path_factory.mktemp("cli")
     with pytest.raises(SystemExit) as e:   # in process: numba compiles once for the whole module
-        main(["tetra", str(SAMPLE / "brachialis.obj"), "-o", str(d / "brachialis.vtu"), "--target-tets", str(TETS),
+        main(["tetra", str(SAMPLE / "biceps.obj"), "-o", str(d / "biceps.vtu"), "--target-tets", str(TETS),
               "-q"])
     assert e.value.code in (0, None)
-    return d / "brachialis.vtu"
+    return d / "biceps.vtu"
 
 
 def test_readme_example_runs_and_matches_the_cli_bitwise(cli_cage, tmp_path, monkeypatch):
@@ -46,10 +44,10 @@ def test_readme_example_runs_and_matches_the_cli_bitwise(cli_cage, tmp_path, mon
     assert f"target_tets={TETS}" in code  # the settings cli_cage uses
     monkeypatch.chdir(tmp_path)
     exec(compile(code, "README.md (Python API)", "exec"), {"__name__": "__readme__"})
-    out = tmp_path / "build" / "brachialis.vtu"
+    out = tmp_path / "build" / "biceps.vtu"
     assert out.read_bytes() == cli_cage.read_bytes()
-    side = out.with_name("brachialis.render.obj")
-    assert side.read_bytes() == cli_cage.with_name("brachialis.render.obj").read_bytes()
+    side = out.with_name("biceps.render.obj")
+    assert side.read_bytes() == cli_cage.with_name("biceps.render.obj").read_bytes()
 
 
 def forbid_writes(mp: pytest.MonkeyPatch) -> None:
@@ -81,7 +79,7 @@ def forbid_writes(mp: pytest.MonkeyPatch) -> None:
 def test_tetra_in_memory_writes_nothing(cli_cage, tmp_path, monkeypatch):
     from muscle_cli import api
 
-    surface = api.read_surface(SAMPLE / "brachialis.obj")   # read once, before the guard
+    surface = api.read_surface(SAMPLE / "biceps.obj")   # read once, before the guard
     want = api.read_cage(cli_cage)
     cwd = tmp_path / "empty"
     cwd.mkdir()

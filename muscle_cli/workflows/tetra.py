@@ -21,8 +21,16 @@ import numpy as np
 
 from muscle_cli.errors import ComputeError, InputError
 from muscle_cli.io.obj import UNITS
-from muscle_cli.workflows.config import (MAX_TETS, POSITIVE, TET_COUNT, Range, check_tets, choice, number,
-                                         validate_fields)
+from muscle_cli.workflows.config import (
+    MAX_TETS,
+    POSITIVE,
+    TET_COUNT,
+    Range,
+    check_tets,
+    choice,
+    number,
+    validate_fields,
+)
 
 log = logging.getLogger("muscle_cli")
 
@@ -132,7 +140,8 @@ def parse_selector(text: str, option: str):
 
 def _selector(value, option: str):
     """(Selector or None, its text for messages) from a `Selector`, a JSON dict or JSON text."""
-    from muscle_cli.io.constraints import Selector, parse_selector as parse
+    from muscle_cli.io.constraints import Selector
+    from muscle_cli.io.constraints import parse_selector as parse
 
     if value is None or (isinstance(value, str) and not value):
         return None, None
