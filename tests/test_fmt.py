@@ -31,9 +31,9 @@ def test_runner_and_report_page_print_three_significant_digits():
 def cage(tmp_path_factory):
     from muscle_cli.cli import main
 
-    p = tmp_path_factory.mktemp("fmt") / "brachialis.vtu"
+    p = tmp_path_factory.mktemp("fmt") / "biceps.vtu"   # the biceps: 20 s at 400 tets, the brachialis 76 s
     try:
-        main(["tetra", str(SAMPLE / "brachialis.obj"), "-o", str(p), "--target-tets", "400", "-q"])
+        main(["tetra", str(SAMPLE / "biceps.obj"), "-o", str(p), "--target-tets", "400", "-q"])
     except SystemExit as e:
         assert e.code == 0
     return p
@@ -44,7 +44,7 @@ def _rate(out: str) -> str:
 
 
 def test_place_and_simulate_print_steps_per_s_with_three_significant_digits(cli, cage, tmp_path):
-    r = cli("place", cage, "--constraints", SAMPLE / "place_brachialis.json", "-o", tmp_path / "p.vtu",
+    r = cli("place", cage, "--constraints", SAMPLE / "place_biceps.json", "-o", tmp_path / "p.vtu",
             "--steps", "3")
     assert r.code == 0, r.err
     # a rate printed as a whole number is "0" below 0.5 steps/s and 1177 is 4 digits: a 3-digit

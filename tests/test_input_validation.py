@@ -514,3 +514,15 @@ def test_empty_path_refused_naming_the_option(cli, tmp_path, args, option):
     line = one_line(r, args[0])
     assert "an empty path; expected a file or folder path" in line and option in line, line
     assert sorted(p.name for p in tmp_path.iterdir()) == ["c.vtu"]
+
+
+def test_duplicate_key_in_a_command_line_selector_refused(cli, tmp_path):
+    """A selector given as JSON on the command line with a key twice (json keeps the last one
+    silently): exit 2 naming the option and the key, nothing written (before: accepted)."""
+    dup = '{"sphere": {"center": [0, 0, 0], "center": [1, 1, 1], "radius": 0.01}}'
+    r = cli("tetra", SAMPLE / "biceps.obj", "-o", tmp_path / "b.vtu", "--origin", dup,
+            "--insertion", '{"sphere": {"center": [0, 0, 0], "radius": 0.01}}')
+    assert r.code == 2
+    assert one_line(r, "tetra").endswith("--origin: invalid JSON selector (duplicate key 'center' in one object); "
+                                         "expected e.g. '{\"sphere\": {\"center\": [0, 0, 0], \"radius\": 0.01}}'")
+    assert list(tmp_path.iterdir()) == []

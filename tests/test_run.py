@@ -280,6 +280,7 @@ TETRA = """  - run: tetra
 """
 
 
+@pytest.mark.slow   # 40 s: the whole chain run twice, once through bash
 def test_dry_run_in_bash_gives_the_same_files_as_run(cli, work, tmp_path_factory):
     text = CHAIN.replace("vars:\n", f"vars:\n  src: {SAMPLE / 'biceps.obj'}\n").replace("steps:\n", "steps:\n" + TETRA)
     spec = write_spec(work / "s.yaml", text)

@@ -85,7 +85,10 @@ def test_dt_sweep_converges_at_first_order_and_writes_outputs(cli, bar, tmp_path
     assert im.shape[0] > 400 and im.shape[1] > 1000
     assert len(np.unique(im.reshape(-1, 3), axis=0)) > 50
     red = (im[..., 0] > 150) & (im[..., 1] < 90) & (im[..., 2] < 90)
-    assert red.sum() > 200
+    # each red marker (the Pareto points and the legend's) is a disc of ~69 pixels here (207 for
+    # 2 points + legend, 138 for 1); which settings are on the front depends on measured wall
+    # times, so the bound counts them: 50 px a marker leaves room for antialiasing
+    assert red.sum() > 50 * (sum(front) + 1), (red.sum(), sum(front))
     assert sorted(p.name for p in out.iterdir()) == [".muscle-study.json", "study.csv", "study.json", "study.png"]
 
 
@@ -179,6 +182,7 @@ def test_failed_setting_is_recorded_and_spec_step_scene(cli, bar, tmp_path):
     assert r.code == 2 and "--step nope: no step tagged (or numbered) 'nope'" in r.err
 
 
+@pytest.mark.slow   # 38 s: a cage per swept target_tets
 def test_mesh_sweep_compares_the_render_surface(cli, tmp_path):
     """target_tets rebuilds the cage per value (muscle tetra on the cage's render sidecar); the
     error is then measured on the embedded render surface, which every cage shares."""

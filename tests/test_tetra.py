@@ -88,7 +88,7 @@ def test_thin_tendon_spindle_2000_tets(spindle_obj):
     assert q["inverted_tets"] == 0 and q["dihedral_min_deg"] >= 3.0
 
 
-@pytest.mark.parametrize("target", [400, 5000, 50000])
+@pytest.mark.parametrize("target", [400, 5000, pytest.param(50000, marks=pytest.mark.slow)])   # 50,000: 42 s
 def test_target_tets_within_15_percent(spindle_obj, target):
     from muscle_cli.geometry.tetra import mesh_cage, tet_quality
     from muscle_cli.io.meshes import read_surface

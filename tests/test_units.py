@@ -233,7 +233,7 @@ def test_wrap_follows_the_cage_units(cli, mm_cage, tmp_path):
 
 def test_a_spec_passes_units_and_the_next_step_follows_the_marker(cli, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    Path("b_mm.obj").write_text(read_obj(SAMPLE / "brachialis.obj").to_text("mm"))
+    Path("b_mm.obj").write_text(read_obj(SAMPLE / "biceps.obj").to_text("mm"))   # the biceps: seconds at 200 tets
     Path("s.yaml").write_text("version: 1\nsteps:\n"
                               "  - run: tetra\n    tag: cage\n    in: b_mm.obj\n    out: out/b.vtu\n"
                               "    target-tets: 200\n    units: mm\n"

@@ -127,6 +127,15 @@ def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict:
     return out
 
 
+def loads_unique(text: str) -> Any:
+    """`json.loads` that refuses a key given twice in one object: ``ValueError`` naming the key
+    (for JSON given on the command line, where a file's line means nothing)."""
+    try:
+        return json.loads(text, object_pairs_hook=_no_duplicates)
+    except _DuplicateKey as e:
+        raise ValueError(f"duplicate key {e.args[0]!r} in one object") from None
+
+
 def duplicate_key_line(text: str, key: str) -> int:
     """The line (1-based) of the first repeat of ``key`` within one object of the valid JSON
     ``text``: one pass over its tokens with a stack of the keys seen per open object."""

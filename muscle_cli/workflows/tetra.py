@@ -128,11 +128,13 @@ def parse_selector(text: str, option: str):
     string given on the command line; lengths in metres; `near` mesh paths relative to the
     current folder. `InputError` naming the option on bad JSON or a bad selector."""
     from muscle_cli.io.constraints import parse_selector as parse
+    from muscle_cli.io.validate import loads_unique
 
     try:
-        data = json.loads(text)
-    except (json.JSONDecodeError, RecursionError) as e:
-        why = f"{e.msg} at column {e.colno}" if isinstance(e, json.JSONDecodeError) else "nested too deeply"
+        data = loads_unique(text)
+    except (ValueError, RecursionError) as e:
+        why = (f"{e.msg} at column {e.colno}" if isinstance(e, json.JSONDecodeError)
+               else "nested too deeply" if isinstance(e, RecursionError) else str(e))
         raise InputError(f"{option}: invalid JSON selector ({why}); expected e.g. "
                          '\'{"sphere": {"center": [0, 0, 0], "radius": 0.01}}\'') from None
     return parse(data, option)
