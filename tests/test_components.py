@@ -32,6 +32,7 @@ def _place(cli, ws, tmp_path, *extra):
     return json.loads(rep.read_text())["components"]
 
 
+@pytest.mark.slow   # 70 s: three placements and a bone SDF build
 def test_place_builds_only_what_the_scene_has(cli, ws, tmp_path):
     comps = _place(cli, ws, tmp_path)
     assert comps == ["fem:stvk"]                       # no sdf, no bvh, no contact, no soft terms

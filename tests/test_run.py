@@ -460,6 +460,7 @@ def test_a_new_subcommand_is_usable_in_specs_at_once(cli, work, monkeypatch):
         spec_mod.command_info.cache_clear()
 
 
+@pytest.mark.slow   # 38 s: a whole chain with previews
 def test_index_page_links_previews_and_outputs_by_relative_paths(cli, work, tmp_path):
     """A spec's `index` page: every step with its status, the figures of its report, its preview
     embedded and its outputs linked, all relative (the page opens from disk, no server), no

@@ -338,6 +338,7 @@ def test_cli_writes_cage_report_and_is_deterministic(spindle_obj, cli, tmp_path)
     assert (tmp_path / "c.render.obj").is_file()
 
 
+@pytest.mark.slow   # 16 s
 def test_cli_selectors_pick_the_ends(spindle_obj, cli, tmp_path):
     from muscle_cli.io.cage import read_cage
 
