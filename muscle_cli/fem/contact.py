@@ -393,7 +393,8 @@ class ContactTerm:
         if not len(hit):
             return
         j = J[hit]
-        d = np.sqrt(np.einsum("ij,ij->i", PQ[hit] - f.sgn_p[j], PQ[hit] - f.sgn_p[j]))
+        off = PQ[hit] - f.sgn_p[j]
+        d = np.sqrt(np.einsum("ij,ij->i", off, off))
         need = hit[~(d + (col.moved_total - f.sgn_moved[j]) < f.sgn_r[j])]
         if len(need):
             jn = J[need]

@@ -3,9 +3,8 @@ naming the output at once, not an I/O error after the whole solve; and a write t
 (a full disk, a file-size limit) is exit 1 naming the output, not its temporary file.
 
 `muscle_cli.io.atomic` probes each output's folder when the output is declared
-(`Outputs.add`, `OutputDir`), so every command inherits the check; `check_writable` does the
-same for paths declared elsewhere; `write_failure` is the error for a write or rename that
-failed at the end.
+(`Outputs.add`, `OutputDir`) with `probe_folder`, so every command inherits the check;
+`write_failure` is the error for a write or rename that failed at the end.
 """
 
 from __future__ import annotations
@@ -14,7 +13,7 @@ import os
 import tempfile
 from pathlib import Path
 
-from muscle_cli.errors import ComputeError, InputError
+from muscle_cli.errors import ComputeError
 
 
 def existing_folder(path: str | os.PathLike) -> Path:
@@ -39,22 +38,6 @@ def probe_folder(folder: Path) -> str | None:
     os.close(fd)
     os.unlink(probe)
     return None
-
-
-def check_writable(*outputs: tuple[str, str | os.PathLike | None]) -> None:
-    """`InputError` (exit 2) for the first ``(option, path)`` whose folder cannot take a new file,
-    naming the option, the path and the folder; None paths (options not given) are skipped."""
-    seen: set[Path] = set()
-    for option, path in outputs:
-        if path is None:
-            continue
-        folder = existing_folder(path)
-        if folder in seen:
-            continue
-        why = probe_folder(folder)
-        if why is not None:
-            raise InputError(f"{option} {path}: cannot write in {folder} ({why}); expected a path in a writable folder")
-        seen.add(folder)
 
 
 def write_failure(path: str | os.PathLike, e: OSError, option: str = "--output") -> ComputeError:
