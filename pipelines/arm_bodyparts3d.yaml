@@ -3,7 +3,8 @@
 # it into build/arm_bodyparts3d/:
 #   tetra both biceps heads and the brachialis straight from the scan meshes -> place the
 #   brachialis against the humerus and the forearm bones -> place the long head against the
-#   humerus and the placed brachialis, then the short head against all three -> a scripted sculpt
+#   humerus, the radius and the placed brachialis, then the short head against the humerus and
+#   both placed muscles -> a scripted sculpt
 #   op pushing the long head's belly into its neighbours -> sculpt-resolve -> wrap the long head to
 #   its sculpted rest shape -> simulate the contraction of all three while the radius and ulna
 #   flex 90 degrees about the elbow axis fitted to the humerus' trochlea and capitulum.
@@ -60,19 +61,23 @@ steps:
     report: ${out}/brachialis_tetra.json
     preview: ${out}/brachialis_tetra.png
 
-  # 3. placement against the bones: the brachialis held where it arises from the humerus and at
-  #    the ulna, each biceps head's origin moved 5 mm up; run until at rest (mass
-  #    damping settles it in seconds). Not against each other: these scan meshes overlap by up to
-  #    3.4 mm, and pushed apart the long head is squeezed between the brachialis and the humerus
-  #    into gaps narrower than two offset hulls, where the penalty contact does not converge or
-  #    come to rest (issue #14's open point, see the README); sculpt-resolve below does stop the
-  #    sculpt at the neighbours.
+  # 3. placement, one muscle at a time against the bones and the muscles already placed (each a
+  #    grid SDF: see muscle_cli/workflows/colliders.py): the brachialis held where it arises from
+  #    the humerus and at the ulna, then each biceps head's origin moved 5 mm up; run until at rest
+  #    (mass damping settles it in seconds). Segmented from one scan, these meshes touch each
+  #    other and the bones over thousands of vertices (overlapping by up to 0.73 mm): the paper's
+  #    1 mm offset hull would push each muscle 1 mm off everything it touches, and the pushes add
+  #    up (the brachialis moved 5.3 mm at the elbow into the long head, which then could not
+  #    settle), so the hull here is 0.2 mm; the contact ramp eases the overlaps out over 0.1 s.
+  #    Attachments (render vertices in a tet with a hard node) do not collide with other muscles:
+  #    the heads share their distal tendon, and their scans overlap there by up to 2 mm.
   - run: place
     tag: brachialis_placed
     in: ${brachialis.out}
     constraints: ${data}/place_brachialis.json
     bone: [ "${data}/FMA23130.stl", "${data}/FMA23464.stl", "${data}/FMA23467.stl" ]
     material: fixed_corotated
+    collision-offset: 0.0002      # m (place's lengths are in m): 0.2 mm, see above
     settle: auto
     damping-mass: 5
     tol: 0.001
@@ -86,7 +91,9 @@ steps:
     in: ${long.out}
     constraints: ${data}/place_long.json
     bone: [ "${data}/FMA23130.stl", "${data}/FMA23464.stl" ]
+    muscle: ${brachialis_placed.out}
     material: fixed_corotated
+    collision-offset: 0.0002      # m (place's lengths are in m): 0.2 mm, see above
     settle: auto
     damping-mass: 5
     tol: 0.001
@@ -100,7 +107,9 @@ steps:
     in: ${short.out}
     constraints: ${data}/place_short.json
     bone: ${data}/FMA23130.stl
+    muscle: [ "${brachialis_placed.out}", "${long_placed.out}" ]
     material: fixed_corotated
+    collision-offset: 0.0002      # m (place's lengths are in m): 0.2 mm, see above
     settle: auto
     damping-mass: 5
     tol: 0.001
@@ -110,7 +119,7 @@ steps:
     preview: ${out}/place_short.png
 
   # 4. a scripted sculpt op pushing the long head's belly 4 mm back into the brachialis, then
-  #    stop every sculpted vertex at the first collider it meets, 1 mm short (the offset hull)
+  #    stop every sculpted vertex at the first collider it meets, 0.2 mm short (the offset hull)
   - run: brush
     tag: sculpt
     in: ${long_placed.render-out}
@@ -132,7 +141,7 @@ steps:
       - ${short_placed.render-out}
       - ${data}/FMA23130.stl
     units: mm
-    offset: 1
+    offset: 0.2
     report: ${out}/resolve.json
 
   # 5. the sculpted shape becomes the long head's new rest shape

@@ -1,7 +1,8 @@
 """"Leave out what a scene does not need" (issue #9): each report lists the components its
 command built, and a command builds (and imports) nothing its scene lacks.
 
-- `place` without --bone builds no SDF, without --muscle no BVH, without colliders no contact;
+- `place` without --bone or --muscle builds no SDF, without --muscle-collider bvh no BVH, without
+  colliders no contact;
 - `simulate` with an isotropic --material computes no fibres (the muscle material does);
 - neither imports pyvista (or VTK) without --preview: checked in a fresh interpreter, since this
   test process may have imported it already.
@@ -40,8 +41,11 @@ def test_place_builds_only_what_the_scene_has(cli, ws, tmp_path):
     other.write_bytes(ws.cage().read_bytes())
     comps = _place(cli, ws, tmp_path, "--bone", ws.bone(), "--sdf-cache", tmp_path / "sdf", "--overwrite")
     assert {"sdf", "contact", "fem:stvk"} <= set(comps) and "bvh" not in comps
-    comps = _place(cli, ws, tmp_path, "--muscle", other, "--overwrite", "--material", "neohookean")
+    comps = _place(cli, ws, tmp_path, "--muscle", other, "--muscle-collider", "bvh", "--overwrite", "--material",
+                   "neohookean")
     assert {"bvh", "contact", "fem:neohookean"} <= set(comps) and "sdf" not in comps
+    comps = _place(cli, ws, tmp_path, "--muscle", other, "--sdf-cache", tmp_path / "sdf", "--overwrite")
+    assert {"sdf", "contact"} <= set(comps) and "bvh" not in comps     # the default: a rigid muscle's SDF
 
 
 def _simulate(cli, ws, tmp_path, *extra):

@@ -365,3 +365,23 @@ def test_contact_on_a_self_intersecting_surface_equals_querying_every_vertex():
     # valid while it moves less than its distance to the surface); 0.6 fails if it were every
     # query (brute-force signing) while leaving room for another walk
     assert 0 < sum(calls) < 0.6 * term.queries, (sum(calls), term.queries)
+
+
+def test_penetration_splits_colliding_and_excluded_vertices():
+    """place reports the depth of the vertices that collide with a muscle apart from its
+    attachments' (excluded from it): against the plane z = 0.05, the deepest vertex of each set
+    is its own min of z - 0.05, computed here from the embedded points directly."""
+    X, T = box_tets(2, 2, 2, size=(0.1, 0.1, 0.1))
+    rng = np.random.default_rng(4)
+    tet, w = _embedded(X, T, rng, k=80)
+    ex = rng.random(80) < 0.3
+    term = ContactTerm(T, tet, w, [Plane(0.05), Plane(-1.0)], offset=0.003, stiffness=700.0, exclude=[ex, None])
+    z = np.einsum("kj,kj->k", w, X[T[tet]][:, :, 2])
+    depth = lambda m: max(0.0, float(-(z[m] - 0.05).min()))
+    assert depth(ex) > 0 and depth(~ex) > 0 and depth(ex) != depth(~ex)   # both sets reach inside
+    assert term.penetration(X, "colliding")[0] == pytest.approx(depth(~ex), abs=1e-15)
+    assert term.penetration(X, "excluded")[0] == pytest.approx(depth(ex), abs=1e-15)
+    assert term.penetration(X)[0] == pytest.approx(max(depth(ex), depth(~ex)), abs=1e-15)
+    assert term.penetration(X, "excluded")[1] == 0.0 and term.penetration(X, "colliding")[1] == 0.0  # none; outside
+    with pytest.raises(ValueError, match="which"):
+        term.penetration(X, "some")

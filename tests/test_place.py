@@ -99,8 +99,10 @@ def test_place_against_humerus_and_brachialis(cli, cages, tmp_path):
     assert rep["max_penetration_m"]["humerus"] < 0.5e-3
     assert abs(rep["volume_change"]) < 0.02 and rep["inverted_tets"] == 0
     assert rep["hard_node_error_m"] == 0.0
-    assert {"sdf", "bvh", "contact"} <= set(rep["components"])
-    assert rep["scene"]["sdf"][0]["cache_hit"] is False
+    # the rigid brachialis is a grid SDF too (workflows/colliders.py says why), built once
+    assert {"sdf", "contact"} <= set(rep["components"]) and "bvh" not in rep["components"]
+    assert [("bone" in g, "muscle" in g, g["cache_hit"]) for g in rep["scene"]["sdf"]] == [(True, False, False),
+                                                                                           (False, True, False)]
     # a second run reuses the cached SDF
     r = cli("place", cages / "biceps.vtu", "--constraints", SAMPLE / "place_biceps.json",
             "--bone", SAMPLE / "humerus.obj", "-o", tmp_path / "p2.vtu", "--report", tmp_path / "r2.json",
@@ -146,7 +148,9 @@ def test_a_muscle_starting_inside_is_eased_out_not_flung(cli, cages, move5, tmp_
     _, plain, d_plain = _place_5mm(cli, cages, move5, tmp_path, "--contact-ramp", "0")
     r, rep, d = _place_5mm(cli, cages, move5, tmp_path)
     si = rep["contact_ramp"]["start_inside"]["brachialis"]
-    assert si["vertices"] == 124 and si["max_depth_m"] == pytest.approx(3.5e-3, abs=1e-5)  # the sample's 3.5 mm
+    # the sample's 3.5 mm, seen through the brachialis' ~1 mm trilinear SDF: off by at most
+    # h^2 / (4 (R - d)) ~ 0.03 mm at depth d 3.5 mm in a belly of radius R ~ 10 mm (measured 0.017)
+    assert si["vertices"] == 124 and si["max_depth_m"] == pytest.approx(3.5e-3, abs=5e-5)
     assert rep["contact_ramp"]["ramp_s"] == 0.1 and rep["contact_ramp"]["ends_s"] == 0.1
     assert plain["contact_ramp"]["start_inside"]["brachialis"]["vertices"] == 0   # no ramp: none eased out
     # the fling, reproduced: the first step's energy is 1,000 times the ramped one (measured

@@ -303,3 +303,72 @@ def test_place_real_long_head_moves_about_as_far_as_its_manipulator_and_settles(
     assert 0.3 * move < mean < 1.5 * move, mean
     offset_mm = d["options"]["collision_offset_m"] / MM
     assert max(d["max_penetration_m"].values()) / MM < offset_mm + 0.5
+
+
+def _place(cli, tmp_path, cage, cons, bones, muscles, tag):
+    """Place as pipelines/arm_bodyparts3d.yaml does (0.2 mm hull, run until at rest); the
+    report and the placed render vertices (mm)."""
+    out, obj, rep = tmp_path / f"{tag}.vtu", tmp_path / f"{tag}.obj", tmp_path / f"{tag}.json"
+    args = [a for b in bones for a in ("--bone", BP3D / f"{b}.stl")] + [a for m in muscles for a in ("--muscle", m)]
+    r = cli("place", cage, "--constraints", BP3D / cons, *args, "--material", "fixed_corotated", "--settle", "auto",
+            "--damping-mass", 5, "--tol", 1e-3, "--collision-offset", 2e-4, "-o", out, "--render-out", obj,
+            "--report", rep, "--sdf-cache", tmp_path / "sdf")
+    assert r.code == 0, r.err
+    assert "not settled" not in r.out + r.err
+    return json.loads(rep.read_text()), obj_vertices(obj), out
+
+
+def _inside_depths(stem, P, trimesh):
+    """(k,) mm: for each point of P (k,3) mm that trimesh's ray test puts inside the raw scan
+    mesh ``stem``, its distance to that mesh (an independent check of our SDF's penetration)."""
+    V, T = merged(raw_stl_triangles(BP3D / f"{stem}.stl"))
+    scan = trimesh.Trimesh(V, T, process=False)
+    inside = scan.contains(P)
+    return trimesh.proximity.closest_point(scan, P[inside])[1] if inside.any() else np.zeros(0)
+
+
+@pytest.mark.slow
+def test_place_real_heads_against_the_bones_and_each_other(cli, tmp_path):
+    """Issue #14's "place against the humerus and each other" on the raw scans, as the demo
+    does it: the long head (2,000 tets) against the humerus, the radius and the brachialis
+    straight from its scan (a 500-tet cage: the collider is its embedded render surface, the
+    artist's mesh, whatever the cage size), then the short head (2,000) against the humerus, the
+    brachialis and the placed long head. The muscles are grid SDFs (the default
+    --muscle-collider): with the BVH and the 1 mm hull the long head left 325 of 350 steps
+    unconverged, did not settle in 3 s and ended 1.75 mm inside the placed brachialis
+    (2026-12-21). Bars: the issue's (settled, mean render displacement within 1.5x of the 5 mm
+    moves, no colliding vertex deeper than the offset + 0.5 mm), the depth checked independently
+    by trimesh for the long head in the brachialis: no placed vertex both inside the scan mesh by
+    ray test and farther than offset + 0.5 mm from it. The heads share their distal tendon: the
+    short head's attachments (render vertices in a tet with a hard node) do not collide with the
+    long head, and the report gives their depth apart.
+
+    Measured (2026-12-21; this and the bones-only test take 99 s together): long head 205 steps, 2
+    unconverged (reported), settled 1.55 s after the last key, 0.33 -> 0 mm in the brachialis,
+    mean render displacement 2.84 mm (the origin moved 5 mm, the insertion held); short head 140
+    steps, 1 unconverged, settled 0.90 s after, 1.35 -> 0 mm in the long head, its attachments
+    1.12 mm in it (the common tendon), mean displacement 4.08 mm."""
+    trimesh = pytest.importorskip("trimesh")
+    cages = {}
+    for src, tag, n in (("FMA37686", "long", 2000), ("FMA37668", "brachialis", 500), ("FMA37684", "short", 2000)):
+        cages[tag] = tmp_path / f"{tag}.vtu"
+        r = cli("tetra", BP3D / f"{src}.stl", "-o", cages[tag], "--units", "mm", "--target-tets", n, "--tendon", "auto")
+        assert r.code == 0, r.err
+    bar = 0.2 + 0.5     # mm: the offset + 0.5 mm
+    d, after, long_placed = _place(cli, tmp_path, cages["long"], "place_long.json", ["FMA23130", "FMA23464"],
+                                   [cages["brachialis"]], "long_placed")
+    assert d["scene"]["colliders"] == ["FMA23130", "FMA23464", "brachialis"]
+    assert d["contact_ramp"]["start_inside"]["brachialis"]["vertices"] > 0    # the scans overlap
+    assert max(d["max_penetration_m"].values()) / MM < bar
+    mean = float(np.linalg.norm(after - obj_vertices(tmp_path / "long.render.obj"), axis=1).mean())
+    assert 0.3 * 5.0 < mean < 1.5 * 5.0, mean           # mm; the 5 mm move of place_long.json
+    dist = _inside_depths("FMA37668", after, trimesh)
+    assert not np.any(dist > bar), (len(dist), float(dist.max()))
+    d, after, _ = _place(cli, tmp_path, cages["short"], "place_short.json", ["FMA23130"],
+                         [cages["brachialis"], long_placed], "short_placed")
+    assert max(d["max_penetration_m"].values()) / MM < bar
+    att = d["scene"]["attached_render_vertices"]
+    assert 0 < att < d["scene"]["render_vertices"] / 5        # the two ends' tets only
+    assert set(d["max_penetration_attachments_m"]) == {"brachialis", "long_placed"}
+    mean = float(np.linalg.norm(after - obj_vertices(tmp_path / "short.render.obj"), axis=1).mean())
+    assert 0.3 * 5.0 < mean < 1.5 * 5.0, mean

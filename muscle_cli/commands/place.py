@@ -2,8 +2,9 @@
 
 The paper's placement: hard-constrained nodes follow 6-DOF manipulators, implicit Backward
 Euler with Rayleigh stiffness damping and no gravity, the surrounding objects rigid; collisions
-of the embedded render vertices with bones (grid SDF, cached on disk) and other muscles (BVH of
-their render surface) answered by penalty springs with an offset hull, implicitly.
+of the embedded render vertices with bones and other muscles (grid SDFs, cached on disk; or the
+BVH of the other muscles' render surfaces, `muscle_cli.workflows.colliders` says why not by
+default) answered by penalty springs with an offset hull, implicitly.
 Wiring only: the solver is `muscle_cli.fem.integrate`, contact `muscle_cli.fem.contact`.
 """
 
@@ -20,7 +21,6 @@ import numpy as np
 from muscle_cli.commands.options import (FilePath, NONNEGATIVE, POISSON, POSITIVE, common, count_steps, log,
                                          max_steps_opt, overwrite_opt, preview_opt, report_opt, units_opt)
 from muscle_cli.errors import ComputeError, InputError
-from muscle_cli.fem.colliders import SDFCollider, SurfaceCollider
 from muscle_cli.fmt import significant
 
 MATERIALS = ("stvk", "corotational", "fixed_corotated", "neohookean")
@@ -41,13 +41,6 @@ def other_surface(path: Path, units: str, units_from: str | None = None):
     if c.render is not None:
         return c.render_points(), c.render.triangles
     return c.points, boundary_faces(c.tets)
-
-
-def _mesh_vt(path, units):
-    from muscle_cli.io.meshes import read_surface
-
-    m = read_surface(path, units, what="bone")
-    return m.vertices, m.triangles
 
 
 def _depth(contact, x, k):
@@ -76,7 +69,11 @@ def tet_volume(x, tets) -> float:
               help="The placed render mesh (OBJ, the input's faces/UVs/groups kept).")
 @click.option("--bone", "bones", multiple=True, type=FilePath(dir_okay=False), help="Static bone surface (SDF). Repeatable.")
 @click.option("--muscle", "muscles", multiple=True, type=FilePath(dir_okay=False),
-              help="Another muscle's cage VTU, rigid here (BVH of its render surface). Repeatable.")
+              help="Another muscle's cage VTU, rigid here (a grid SDF of its render surface, or "
+                   "--muscle-collider bvh). Repeatable.")
+@click.option("--muscle-collider", type=click.Choice(["sdf", "bvh"]), default="sdf", show_default=True,
+              help="How another muscle collides: sdf (a grid SDF like a bone's: smooth, Newton converges on "
+                   "bumpy scan meshes) or bvh (the exact distance to its render surface).")
 @click.option("--material", type=click.Choice(MATERIALS), default="stvk", show_default=True)
 @click.option("--youngs", type=POSITIVE, default=50e3, show_default=True, help="Young's modulus, Pa.")
 @click.option("--poisson", type=POISSON, default=0.45, show_default=True)
@@ -107,9 +104,9 @@ def tet_volume(x, tets) -> float:
 @click.option("--contact-ramp", type=NONNEGATIVE, default=0.1, show_default=True,
               help="Render vertices that start inside a collider's offset hull are eased out to it over this time, s "
                    "(0: the full push at once).")
-@click.option("--voxel", type=POSITIVE, default=None, help="SDF voxel size, m (default: from the bone size).")
+@click.option("--voxel", type=POSITIVE, default=None, help="SDF voxel size, m (default: from each surface's size).")
 @click.option("--sdf-cache", type=FilePath(file_okay=False), default=None,
-              help="Folder of cached bone SDFs (default: $XDG_CACHE_HOME/muscle_cli/sdf).")
+              help="Folder of cached SDFs of bones and muscles (default: $XDG_CACHE_HOME/muscle_cli/sdf).")
 @click.option("--name", "muscle_name", default=None,
               help="This muscle's name for the constraints' \"muscle\" keys (default: the cage file's stem).")
 @click.option("--allow-inverted", is_flag=True,
@@ -124,7 +121,7 @@ def tet_volume(x, tets) -> float:
 @report_opt
 @preview_opt
 @common
-def command(cage_path, constraints_path, output, render_out, bones, muscles, material, youngs, poisson, density, dt,
+def command(cage_path, constraints_path, output, render_out, bones, muscles, muscle_collider, material, youngs, poisson, density, dt,
             duration, steps, settle, settle_max, settle_tol, fail_on_unsettled, newton, tol, damping_stiffness, damping_mass,
             mass, quasistatic, collision_offset, contact_stiffness, contact_damping, contact_ramp, voxel, sdf_cache,
             muscle_name, allow_inverted, fail_on_nonconvergence, error_estimate, step_limit, units, overwrite,
@@ -198,34 +195,24 @@ def command(cage_path, constraints_path, output, render_out, bones, muscles, mat
     if len(bc.hard_nodes) == 0 and not quasistatic:
         log.warning("no hard constraint applies to %s: the muscle is free (only contacts move it)", name)
 
-    # colliders: an SDF per bone, a BVH per other muscle; nothing built that the scene lacks
-    colliders, cnames = [], []
-    sdf_info = []
-    if bones:
-        from muscle_cli.geometry.sdf import default_voxel, load_or_build
+    # colliders: a grid SDF per bone and (by default) per other muscle; nothing the scene lacks
+    from muscle_cli.workflows.colliders import placement_colliders
 
-        cache = Path(sdf_cache) if sdf_cache else default_cache_dir()
-        for b in bones:
-            m = read_surface(b, units, what="bone")
-            rep.input(f"bone:{Path(b).name}", b)
-            vox = voxel if voxel else default_voxel(m.vertices)
-            pad = 4 * vox + 2 * collision_offset
-            t0 = time.perf_counter()
-            sdf, hit = load_or_build(m.vertices, m.triangles, vox, pad, cache)
-            sdf_info.append({"bone": str(b), "voxel_m": vox, "shape": list(sdf.shape), "cache_hit": bool(hit),
-                             "time_s": time.perf_counter() - t0})
-            colliders.append(SDFCollider(sdf))
-            cnames.append(Path(b).stem)
-        rep.component("sdf")
-    if muscles:
-        from muscle_cli.geometry.bvh import BVH
-
-        for mpath in muscles:
-            V, T = other_surface(Path(mpath), units, units_from)
-            rep.input(f"muscle:{Path(mpath).name}", mpath)
-            colliders.append(SurfaceCollider(BVH.build(V, T), V))
-            cnames.append(Path(mpath).stem)
-        rep.component("bvh")
+    bone_vt = []
+    for b in bones:
+        m = read_surface(b, units, what="bone")
+        rep.input(f"bone:{Path(b).name}", b)
+        bone_vt.append((b, m.vertices, m.triangles))
+    muscle_vt = []
+    for mpath in muscles:
+        muscle_vt.append((mpath, *other_surface(Path(mpath), units, units_from)))
+        rep.input(f"muscle:{Path(mpath).name}", mpath)
+    built = placement_colliders(bone_vt, muscle_vt, offset=collision_offset, voxel=voxel,
+                                cache=Path(sdf_cache) if sdf_cache else default_cache_dir(),
+                                muscle_collider=muscle_collider)
+    colliders, cnames, sdf_info = built.colliders, built.names, built.sdf
+    for c in built.components:
+        rep.component(c)
 
     from muscle_cli.fem.contact import ContactTerm
     from muscle_cli.fem.integrate import (ElementGroup, SettleWatch, Solver, SolverError, SolverOptions,
@@ -244,9 +231,19 @@ def command(cage_path, constraints_path, output, render_out, bones, muscles, mat
     if terms:
         rep.component("constraints:" + "+".join(t.name for t in terms))
     contact = None
+    # attachments: render vertices in a tet with a hard node do not collide with other muscles.
+    # The manipulator holds them; where two muscles share an attachment (the biceps heads' common
+    # tendon) their scans overlap there, and the contact could only fight the hard constraints.
+    attached = np.zeros(len(etet), dtype=bool)
+    if muscles and len(bc.hard_nodes):
+        hard = np.zeros(cage.n_nodes, dtype=bool)
+        hard[bc.hard_nodes] = True
+        attached = hard[cage.tets[etet]].any(axis=1)
     if colliders:
+        exclude = [None] * len(bones) + [attached] * len(muscles)
         contact = ContactTerm(cage.tets, etet, ew, colliders, collision_offset, contact_stiffness,
-                              damping=contact_damping, h=dt, names=cnames, ramp=contact_ramp, x0=cage.points)
+                              damping=contact_damping, h=dt, names=cnames, ramp=contact_ramp, x0=cage.points,
+                              exclude=exclude)
         terms.append(contact)
         rep.component("contact")
     params = element_params(cage.n_tets, material, youngs, poisson)
@@ -266,7 +263,7 @@ def command(cage_path, constraints_path, output, render_out, bones, muscles, mat
     elif steps is None:
         total = (quiet_from + settle) if duration is None else duration
         steps = count_steps(total, dt, step_limit, f"{quiet} plus --settle is" if duration is None else "--duration")
-    pen_before = contact.penetration(cage.points) if contact else []
+    pen_before = contact.penetration(cage.points, "colliding") if contact else []
     # the muscle's own time scale for the settle criterion (SettleWatch), before the run
     t_freq = time.perf_counter()
     omega = float("nan") if quasistatic else solver.lowest_frequency()
@@ -301,7 +298,8 @@ def command(cage_path, constraints_path, output, render_out, bones, muscles, mat
                    if rest["settled"] else f" after {after_s:.2f} s (--settle-max {settle_max:g} s)")
     x = solver.x
     hard_err = float(np.max(np.abs(x[bc.hard_nodes] - bc.hard_targets(solver.t)))) if len(bc.hard_nodes) else 0.0
-    pen_after = contact.penetration(x) if contact else []
+    pen_after = contact.penetration(x, "colliding") if contact else []
+    pen_att = dict(zip(cnames[len(bones):], contact.penetration(x, "excluded")[len(bones):])) if attached.any() else {}
     v0, v1 = tet_volume(X, cage.tets), tet_volume(x, cage.tets)
     unconverged = check_outcome(stats, steps, fail_on_nonconvergence=fail_on_nonconvergence,
                                 allow_inverted=allow_inverted, where=str(cage_path))
@@ -321,8 +319,8 @@ def command(cage_path, constraints_path, output, render_out, bones, muscles, mat
         if out_png is not None:
             from muscle_cli.render import BELLY_PALE, BONE, place_preview
 
-            scene = [(Path(b).stem, *_mesh_vt(b, units), BONE) for b in bones]
-            scene += [(Path(m).stem, *other_surface(Path(m), units, units_from), BELLY_PALE) for m in muscles]
+            scene = [(Path(b).stem, V, T, BONE) for b, V, T in bone_vt]
+            scene += [(Path(m).stem, V, T, BELLY_PALE) for m, V, T in muscle_vt]
             d0, d1 = _depth(contact, cage.points, len(etet)), _depth(contact, x, len(etet))
             outs.write(out_png, lambda p: place_preview(p, cage.render_points(cage.points), cage.render_points(x),
                                                         render.triangles, d0, d1, scene, title=name))
@@ -330,11 +328,13 @@ def command(cage_path, constraints_path, output, render_out, bones, muscles, mat
         rep["scene"] = {"cage": str(cage_path), "tets": cage.n_tets, "nodes": cage.n_nodes,
                         "render_vertices": int(len(etet)), "hard_nodes": int(len(bc.hard_nodes)),
                         "soft_nodes": int(len(bc.soft_nodes)), "sliding_nodes": int(len(bc.slide_nodes)),
-                        "constraints": bc.summary, "colliders": cnames, "sdf": sdf_info}
+                        "constraints": bc.summary, "colliders": cnames, "sdf": sdf_info,
+                        "attached_render_vertices": int(attached.sum())}
         rep["options"] = {"material": material, "youngs_pa": youngs, "poisson": poisson, "density": density,
                           "dt_s": dt, "newton": newton, "damping_stiffness_s": damping_stiffness,
                           "damping_mass_per_s": damping_mass, "mass": mass, "quasistatic": quasistatic,
-                          "collision_offset_m": collision_offset, "contact_stiffness_n_per_m": contact_stiffness,
+                          "collision_offset_m": collision_offset, "muscle_collider": muscle_collider,
+                          "contact_stiffness_n_per_m": contact_stiffness,
                           "contact_damping_s": contact_damping, "contact_ramp_s": contact_ramp,
                           "settle": "auto" if settle_auto else settle, "settle_max_s": settle_max,
                           "settle_tol": settle_tol, "linear_solver": solver.solver.method}
@@ -360,6 +360,8 @@ def command(cage_path, constraints_path, output, render_out, bones, muscles, mat
                 rep["contact_ramp"]["ends_s"] = contact_ramp
         rep["max_penetration_m"] = dict(zip(cnames, pen_after))
         rep["max_penetration_before_m"] = dict(zip(cnames, pen_before))
+        if pen_att:   # the attachments, which do not collide with muscles
+            rep["max_penetration_attachments_m"] = pen_att
         rep["volume_change"] = (v1 - v0) / v0
         rep["hard_node_error_m"] = hard_err
         for p in (out_vtu, out_side if cage.render is not None else None, out_obj, out_png):
@@ -369,6 +371,9 @@ def command(cage_path, constraints_path, output, render_out, bones, muscles, mat
             outs.write(out_rep, lambda p: p.write_text(rep.to_text()))
         outs.commit()
     pen_s = ", ".join(f"{n} {b * 1e3:.2f} -> {a * 1e3:.2f} mm" for n, b, a in zip(cnames, pen_before, pen_after))
+    if pen_att:
+        pen_s += (f" (attachments, {int(attached.sum())} render vertices not collided with muscles: "
+                  + ", ".join(f"{n} {a * 1e3:.2f} mm" for n, a in pen_att.items()) + ")")
     click.echo(f"{output}: {steps} steps in {run_s:.2f} s ({significant(steps / max(run_s, 1e-9))} steps/s); "
                f"volume change {100 * (v1 - v0) / v0:+.2f} %; inverted tets {rep['inverted_tets']}; "
                f"penetration {pen_s or 'no colliders'}; "

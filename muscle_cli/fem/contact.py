@@ -465,11 +465,21 @@ class ContactTerm:
         self.active_count = active
         return e, blocks
 
-    def penetration(self, x: np.ndarray) -> list[float]:
-        """Max depth (m, >= 0) of the render vertices inside each collider at positions x."""
+    def penetration(self, x: np.ndarray, which: str = "all") -> list[float]:
+        """Max depth (m, >= 0) inside each collider at cage positions x (n,3) m, of the render
+        vertices ``which`` says: "all", "colliding" (those that collide with it) or "excluded"
+        (those ``exclude`` keeps from it; 0 when none)."""
+        if which not in ("all", "colliding", "excluded"):
+            raise ValueError(f"which: expected all, colliding or excluded, got {which!r}")
         p = self.points(x)
         out = []
-        for col in self.colliders:
-            phi, _ = col.phi_grad(p)
+        for col, f in zip(self.colliders, self.facts):
+            idx = None
+            if which != "all":
+                keep = np.zeros(len(p), dtype=bool)
+                keep[f.elig] = True
+                idx = np.flatnonzero(keep if which == "colliding" else ~keep)
+            q = p if idx is None else np.ascontiguousarray(p[idx])
+            phi = col.phi_grad(q)[0] if len(q) else np.zeros(0)
             out.append(float(max(0.0, -phi.min())) if len(phi) else 0.0)
         return out

@@ -1,0 +1,81 @@
+"""The colliders of a placement: bones and other muscles, all rigid while one muscle is placed.
+
+Each bone is a grid SDF of its surface (`muscle_cli.geometry.sdf`, cached on disk). Each other
+muscle is, by default, a grid SDF of its render surface too (``muscle_collider="sdf"``), or the
+exact BVH distance to it (``"bvh"``, the paper's choice).
+
+Why an SDF for a rigid neighbour. The exact distance to a scan-derived surface (BodyParts3D:
+bumps at the scale of its ~1 mm facets) has a kink wherever the closest facet changes, and those
+kinks lie inside the offset hull, next to every bump. The penalty's Gauss-Newton Hessian cannot see
+them, so Newton falls back to line-search cuts and converges linearly, if at all: the BodyParts3D
+long head placed against the humerus, the radius and the brachialis left 325 of 350 steps
+unconverged with the BVH, did not come to rest in 3 s and ended 1.75 mm inside the brachialis
+(6 min). With the brachialis as a 1 mm trilinear SDF, whose interpolant averages the facets' kinks
+over a voxel (its error on a surface of curvature radius R is at most h^2 / (4 R), see
+`default_voxel`), the same run left 5 of 228 steps unconverged, settled 1.8 s after the last key
+and ended 0 mm inside it (12 s). Inside/outside is the generalised winding number's in both, so
+self-intersections and debris shells of scan meshes cannot flip it. In a simulation the other
+muscles deform, so `muscle simulate` keeps the BVH (refitted each step).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+MUSCLE_COLLIDERS = ("sdf", "bvh")
+
+
+@dataclass
+class Colliders:
+    """What `placement_colliders` built: ``colliders`` (the contact term's), ``names`` (file
+    stems, the report's keys), ``sdf`` (one dict per grid: surface path, voxel m, shape, cache hit,
+    build or load time s) and ``components`` (report components: "sdf" and/or "bvh")."""
+
+    colliders: list = field(default_factory=list)
+    names: list = field(default_factory=list)
+    sdf: list = field(default_factory=list)
+    components: list = field(default_factory=list)
+
+
+def _grid(V, T, voxel, offset, cache):
+    """The SDFCollider of surface V (n,3) m, T (t,3) int64: voxel m (None: `default_voxel`),
+    padded by 4 voxels plus twice the collision offset (m), via the disk cache; and its info."""
+    from muscle_cli.fem.colliders import SDFCollider
+    from muscle_cli.geometry.sdf import default_voxel, load_or_build
+
+    vox = voxel if voxel else default_voxel(V)
+    t0 = time.perf_counter()
+    sdf, hit = load_or_build(V, T, vox, 4 * vox + 2 * offset, cache)
+    info = {"voxel_m": vox, "shape": list(sdf.shape), "cache_hit": bool(hit), "time_s": time.perf_counter() - t0}
+    return SDFCollider(sdf), info
+
+
+def placement_colliders(bones, muscles, *, offset, voxel=None, cache=None, muscle_collider="sdf") -> Colliders:
+    """Colliders for placing one muscle.
+
+    bones : list of (path, V (n,3) float64 m, T (t,3) int64); muscles : the same for each other
+    muscle's render surface at its current pose. offset : collision offset, m (the grids' padding
+    covers it). voxel : SDF voxel edge, m, for every grid (None: from each surface's size).
+    cache : folder of cached SDFs. muscle_collider : "sdf" or "bvh" (module docstring)."""
+    if muscle_collider not in MUSCLE_COLLIDERS:
+        raise ValueError(f"muscle_collider: expected one of {MUSCLE_COLLIDERS}, got {muscle_collider!r}")
+    out = Colliders()
+    for kind, surfaces in (("bone", bones), ("muscle", muscles if muscle_collider == "sdf" else [])):
+        for path, V, T in surfaces:
+            col, info = _grid(V, T, voxel, offset, cache)
+            out.colliders.append(col)
+            out.names.append(Path(path).stem)
+            out.sdf.append({kind: str(path), **info})
+    if out.sdf:
+        out.components.append("sdf")
+    if muscles and muscle_collider == "bvh":
+        from muscle_cli.fem.colliders import SurfaceCollider
+        from muscle_cli.geometry.bvh import BVH
+
+        for path, V, T in muscles:
+            out.colliders.append(SurfaceCollider(BVH.build(V, T), V))
+            out.names.append(Path(path).stem)
+        out.components.append("bvh")
+    return out
