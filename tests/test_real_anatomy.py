@@ -151,6 +151,40 @@ def test_raw_muscle_tetra(cli, tmp_path, stem, target):
     check_cage_of(src, out, json.loads(rep.read_text()), target)
 
 
+@pytest.mark.slow
+def test_raw_long_head_enclose(cli, tmp_path):
+    """Issue #14's "--enclose works on it": the raw long head at 2,000 tets with --enclose puts
+    every render vertex inside the cage by the margin, checked here by trimesh's ray test and
+    distance on the cage's boundary, with tets within +-15 %, none inverted and every dihedral
+    at least 5 degrees. The cage grows (measured 2026-12-21: +18.3 % volume, 2,171 tets, min
+    dihedral 7.4 degrees, 17 s): that is what enclosing the scan's bumps costs at this size."""
+    import meshio
+    import trimesh
+
+    out, rep = tmp_path / "long.vtu", tmp_path / "long.json"
+    r = cli("tetra", BP3D / "FMA37686.stl", "-o", out, "--units", "mm", "--target-tets", 2000, "--enclose",
+            "--report", rep)
+    assert r.code == 0, r.err
+    d = json.loads(rep.read_text())
+    m = meshio.read(out)
+    X, T = np.asarray(m.points, dtype=np.float64), np.asarray(m.cells_dict["tetra"], dtype=np.int64)
+    assert abs(len(T) / 2000 - 1) <= 0.15 and d["inverted_tets"] == 0
+    assert min_dihedral_deg(X, T) >= 5.0
+    faces = np.sort(T[:, [[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]]].reshape(-1, 3), axis=1)
+    uniq, count = np.unique(faces, axis=0, return_counts=True)
+    oriented = T[:, [[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]]].reshape(-1, 3)
+    keys = {tuple(f) for f in uniq[count == 1]}
+    boundary = np.array([f for f, k in zip(oriented, map(tuple, faces)) if k in keys])
+    cage = trimesh.Trimesh(X, boundary, process=False)
+    P = obj_vertices(tmp_path / "long.render.obj")
+    assert cage.contains(P).all()
+    margin_mm = d["enclose"]["margin_m"] / MM
+    # the report's own minimum is the margin (to rounding); trimesh's distance, independent, agrees
+    # to 1e-6 mm (float64 closest points on a ~300 mm mesh)
+    dist = trimesh.proximity.closest_point(cage, P)[1]
+    assert dist.min() >= margin_mm - 1e-6, dist.min()
+
+
 def check_cage_of(src: Path, out: Path, d: dict, target: int) -> None:
     """The assertions of `test_raw_muscle_tetra` on the cage ``out`` made from ``src`` and its
     report ``d`` (a function, so that a cage made outside pytest can be checked too)."""
