@@ -1,4 +1,4 @@
-"""Error against run time (DESIGN §6): one scene run at many solver settings and at a reference
+"""Error against run time (docs/DESIGN.md §6): one scene run at many solver settings and at a reference
 setting far finer than all of them; per setting the run time and the error against the reference.
 
 The pieces, all plain functions on plain data (the command, `muscle_cli.commands.study`, parses

@@ -37,7 +37,7 @@ def _dense_K_and_f(X, T, x, mat, params):
 @pytest.mark.parametrize("moving", [False, True])
 def test_newton1_equals_vega_implicit_backward_euler(moving):
     """(M + h D + h^2 K) dv = h (f_ext - f_int - D v - h K v), D = alpha M + beta K, written
-    densely from REFERENCES.md; constrained DOFs prescribed (VEGA: dv = 0 on fixed DOFs)."""
+    densely from docs/REFERENCES.md "Time integration"; constrained DOFs prescribed (VEGA: dv = 0 on fixed DOFs)."""
     X, T = box_tets(3, 1, 1, size=(0.3, 0.1, 0.1))
     rng = np.random.default_rng(4)
     x0 = X + rng.normal(scale=0.004, size=X.shape)

@@ -109,10 +109,11 @@ def test_free_end_contraction_shortens_along_the_fibres(cli, tmp_path):
 @pytest.mark.parametrize("l", [0.5, 0.8, 1.0, 1.2, 1.5])
 def test_active_fibre_stress_on_one_element(alpha, l):
     """The active part of the first Piola-Kirchhoff stress along the fibre of an element
-    stretched by l along its fibre: sigma_max * alpha * f_act(l) (REFERENCES, Blemker 2005)."""
+    stretched by l along its fibre: sigma_max * alpha * f_act(l) (Blemker 2005; docs/REFERENCES.md
+    "Transversely isotropic muscle")."""
     from muscle_cli.fem import kernels as K
     from muscle_cli.fem.materials import element_params
-    from tests.test_fem_materials import _f_act_ref as f_act  # REFERENCES' f_act, written out
+    from tests.test_fem_materials import _f_act_ref as f_act  # docs/REFERENCES.md's f_act, written out
 
     smax = 2.0e5
     F = np.diag([l, 1 / np.sqrt(l), 1 / np.sqrt(l)])[None]

@@ -7,7 +7,7 @@ inside) and its gradient at query points.
 - `SurfaceCollider`: another muscle's render surface held rigid (placement): BVH signed distance.
 - `DeformingSurfaceCollider`: another muscle of the same solve: its render surface follows the
   solve's positions through its embedding, the BVH is refitted at the start of every step and
-  held there for the step (lagged, as REFERENCES "Contact" says: "refitted each step").
+  held there for the step (lagged: refitted each step, docs/REFERENCES.md "Contact").
 
 Optional protocol used by the contact term: ``begin_step(x_n, t1)`` (take the state for the
 step), ``snapshot()`` and ``moved_since(snapshot) -> m`` (an upper bound of how far any collider

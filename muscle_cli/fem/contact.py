@@ -1,5 +1,5 @@
 """Penalty contact with an offset hull, on the embedded render vertices (the paper's method;
-REFERENCES "Contact").
+docs/REFERENCES.md "Contact").
 
 Each render vertex ``p = sum_j w_j x_j`` (its tet's four nodes, barycentric weights ``w``) with
 signed distance ``phi(p)`` to a collider (negative inside) feels, when ``phi < delta``, the

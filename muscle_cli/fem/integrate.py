@@ -1,4 +1,4 @@
-"""Implicit time stepping shared by `place` and `simulate` (DESIGN §5, REFERENCES "Time integration").
+"""Implicit time stepping shared by `place` and `simulate` (docs/DESIGN.md §5, docs/REFERENCES.md "Time integration").
 
 Backward Euler as the minimisation of the incremental potential (Gast & Schroeder 2014)::
 
@@ -853,7 +853,7 @@ def check_outcome(stats: list, steps: int, *, fail_on_nonconvergence: bool, allo
 
 
 def run_figures(stats: list, steps: int, solve_s: float, estimate: bool = False) -> dict:
-    """The solver figures every place/simulate report carries (DESIGN §4), from a run's
+    """The solver figures every place/simulate report carries (docs/DESIGN.md §4.7), from a run's
     `StepStats`: steps, solve time and steps/s, per-step Newton iterations, substeps, error
     indicator (and step-doubling error with ``estimate``) and energy, max residual, convergence,
     inverted tets at the end and the time per solver phase."""

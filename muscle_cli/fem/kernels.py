@@ -1,6 +1,6 @@
 """Per-element FEM material kernels: numba on plain float64 arrays.
 
-Linear tetrahedra (REFERENCES.md "Linear tetrahedra"): ``Dm = [X1-X0, X2-X0, X3-X0]``,
+Linear tetrahedra (docs/REFERENCES.md "Linear tetrahedra"): ``Dm = [X1-X0, X2-X0, X3-X0]``,
 ``F = Ds Dm^-1``, element energy ``vol * Psi(F)``, element gradient ``vol * P(F) : dF/dx`` and
 element Hessian ``vol * (dF/dx)^T dP/dF (dF/dx)`` through the constant map ``dF/dx`` given by
 ``Dm^-1``. The 12 element DOFs are node-major: ``[x0, y0, z0, x1, ..., z3]``.
@@ -27,7 +27,7 @@ Materials (``mat_id``, one per call):
     ``I1 = sum s_i^2``, ``log J = sum log s_i``, clamped and continued exactly like StVK. Needs
     ``CLAMP > 0`` (log of the clamp point).
 ``MUSCLE`` (4)
-    Transversely isotropic (Teran et al. 2003, Blemker et al. 2005; REFERENCES.md): the fixed
+    Transversely isotropic (Teran et al. 2003, Blemker et al. 2005; docs/REFERENCES.md "Transversely isotropic muscle"): the fixed
     corotated matrix with the element's own ``MU``/``LAM`` (tendon elements get a stiffer E from
     the caller) plus a fibre term of ``lambda = |F a0|`` with
     ``dPsi/dlambda = sigma_max (f_pas(l) + alpha f_act(l)) / lambda_ofl``, ``l = lambda/lambda_ofl``,
@@ -792,7 +792,7 @@ def _iso(mat, s, mu, lam, c, want_h, g, H, flip, twist, w):
 
 
 # ----------------------------------------------------------------------------------------------
-# Muscle fibre curves (REFERENCES.md "Transversely isotropic muscle"), l = lambda / lambda_ofl
+# Muscle fibre curves (docs/REFERENCES.md "Transversely isotropic muscle"), l = lambda / lambda_ofl
 # ----------------------------------------------------------------------------------------------
 @njit(**_JIT)
 def _g2(l):

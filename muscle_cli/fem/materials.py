@@ -27,7 +27,7 @@ MATERIAL_NAMES = {v: k for k, v in MATERIAL_IDS.items()}
 BELLY = 0
 TENDON = 1
 
-# Blemker et al. 2005 defaults as ArtiSynth's BlemkerMuscle uses them (REFERENCES.md).
+# Blemker et al. 2005 defaults as ArtiSynth's BlemkerMuscle uses them (docs/REFERENCES.md "Transversely isotropic muscle").
 DEFAULT_CLAMP = 0.2
 DEFAULT_SIGMA_MAX = 3.0e5
 DEFAULT_LAMBDA_OFL = 1.0
@@ -112,7 +112,7 @@ def element_params(n_elements, material, youngs, poisson, *, region=None, tendon
         Singular-value clamp c for "stvk" (0 <= c < 1) and "neohookean" (0 < c < 1).
     sigma_max : float, Pa (>= 0); lambda_ofl (> 0); lambda_star (>= lambda_ofl); p1 (>= 0);
     p2 (> 0)
-        Muscle fibre parameters (REFERENCES.md); read only by "muscle".
+        Muscle fibre parameters (docs/REFERENCES.md "Transversely isotropic muscle"); read only by "muscle".
 
     Returns
     -------

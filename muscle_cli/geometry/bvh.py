@@ -2,8 +2,8 @@
 
 Used for the dynamic colliders (another muscle's deformed surface, refitted each step), for the
 sculpt resolution's ray tests against static colliders, and to build the grid SDF of a bone
-(`muscle_cli.geometry.sdf`). References: /work/shared/REFERENCES.md, "Contact" and "Sculpt
-resolution".
+(`muscle_cli.geometry.sdf`). References: docs/REFERENCES.md "SDF and BVH queries",
+"Contact" and "Sculpt resolution".
 
 Tree layout (flattened, plain arrays, all built by `_build_tree` in numba):
 

@@ -1,4 +1,4 @@
-"""Fibre field and tendon/belly regions of a muscle cage (REFERENCES, "Fibre field and regions").
+"""Fibre field and tendon/belly regions of a muscle cage (docs/REFERENCES.md "Fibre field and regions").
 
 A harmonic field ``u`` on the tets (Laplace's equation with ``u = 0`` at the origin nodes and
 ``u = 1`` at the insertion nodes; Choi & Blemker 2013, Saito, Zhou & Kavan 2015), discretised with

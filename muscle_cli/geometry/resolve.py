@@ -1,4 +1,4 @@
-"""Sculpt intersection resolution (paper, "Sculpting"; REFERENCES "Sculpt resolution").
+"""Sculpt intersection resolution (paper, "Sculpting"; docs/REFERENCES.md "Sculpt resolution").
 
 Between two consecutive sculpt states s1 and s2 of the same mesh, the vertices that changed are
 moved along their sculpt motion ``d = V2 - V1`` only up to the first collider hit (a ray from V1

@@ -4,7 +4,7 @@ After a sculpt, the render surface goes from ``S1`` (the state the cage carries)
 sculpted shape becomes the new rest pose, and the cage follows it without a new
 tetrahedralisation (paper, "Sculpting": "a custom wrap deformer based on closest point distances
 and adjustable falloff ... deforms the internal nodes of the cage mesh and the associated fibre
-field"; REFERENCES.md "Wrap").
+field"; docs/REFERENCES.md "Wrap").
 
 Displacement of the cage nodes (`wrap_nodes`). The sculpt's per-vertex displacement
 ``d = S2 - S1`` is split into a rigid part and a residual:
@@ -38,7 +38,7 @@ sculpt moved as a whole. Only the residual is local, so only it is attenuated.
 
 Fibres (`carry_fibres`): the fibre field is a set of material line elements, so it is pushed
 forward by each tet's deformation gradient from the old rest shape to the new one,
-``a' = F a / |F a|``, ``F = Ds(x') Dm(X)^-1`` (REFERENCES.md). This includes the stretch and
+``a' = F a / |F a|``, ``F = Ds(x') Dm(X)^-1`` (docs/REFERENCES.md "Wrap"). This includes the stretch and
 shear of the sculpt (a bent muscle bends its fibres), which the rotation of the polar
 decomposition ``F = R U`` alone would drop; for a rigid motion both give ``R a``. Where ``|F a|``
 vanishes (a tet flattened along its fibre, only before repair) the polar rotation is used.

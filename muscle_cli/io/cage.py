@@ -1,4 +1,4 @@
-"""Tet cages as VTU files (DESIGN §4), with the render mesh that is embedded in them.
+"""Tet cages as VTU files (docs/DESIGN.md §4.2), with the render mesh that is embedded in them.
 
 A cage VTU holds: points = current positions (m); one ``tetra`` block; cell data ``fibre``
 (m,3 unit vectors in the rest frame) and ``region`` (0 belly, 1 tendon); point data ``rest``

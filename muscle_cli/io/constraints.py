@@ -1,4 +1,4 @@
-"""The constraints file (DESIGN §4, ``"version": 1``) as validated dataclasses.
+"""The constraints file (docs/DESIGN.md §4.4, ``"version": 1``) as validated dataclasses.
 
 ```json
 {"version": 1, "units": "m",

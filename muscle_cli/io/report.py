@@ -1,4 +1,4 @@
-"""Run reports (DESIGN §4): one JSON per command run, written atomically.
+"""Run reports (docs/DESIGN.md §4.7): one JSON per command run, written atomically.
 
 At least ``command``, ``version``, ``inputs`` (with SHA-256), ``outputs``, ``wall_time_s``,
 ``components`` and ``units``; solvers add their per-step statistics.

@@ -2,7 +2,7 @@
 substitution and the step graph. Plain functions and dataclasses; nothing here runs a step (that
 is `muscle_cli.runner`).
 
-A spec (DESIGN §4)::
+A spec (docs/DESIGN.md §4.6)::
 
     version: 1
     vars:                                   # optional; ${name} anywhere below
