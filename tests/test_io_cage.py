@@ -125,6 +125,25 @@ def test_sidecar_of_another_cage_is_refused(tmp_path, quad_cube):
         read_cage(p)
 
 
+def test_missing_sidecar_is_warned_about(tmp_path, quad_cube, caplog):
+    """A VTU copied without its render OBJ reads as a bare cage (its boundary stands in for the
+    render mesh), and says so, naming the missing file: collisions silently against another
+    surface would be garbage nobody sees."""
+    X, T = _cube_cage()
+    render = read_obj(quad_cube)
+    p = tmp_path / "c.vtu"
+    write_cage(p, Cage(X, T, embed_tet=np.arange(8) % 5, embed_weights=np.full((8, 4), 0.25), render=render),
+               render_path=render_sidecar(p))
+    with caplog.at_level("WARNING", logger="muscle_cli"):
+        assert read_cage(p).render is not None and not caplog.records     # with its sidecar: silent
+    render_sidecar(p).unlink()
+    with caplog.at_level("WARNING", logger="muscle_cli"):
+        c = read_cage(p)
+    assert c.render is None and c.embed_tet is None
+    msg = " ".join(r.getMessage() for r in caplog.records)
+    assert f"{p} embeds a render mesh but its sidecar {render_sidecar(p)} is missing" in msg
+
+
 def test_refuses_to_write_nan(tmp_path):
     X, T = _cube_cage()
     X = X.copy()

@@ -17,6 +17,7 @@ region belly, its boundary surface as the render mesh.
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -248,5 +249,11 @@ def read_cage(path: str | Path, units: str | None = None, *, with_render: bool =
         if len(render.vertices) != len(et):
             raise InputError(f"{side}: has {len(render.vertices)} vertices but {p} embeds {len(et)}; the sidecar belongs to another cage")
         cage.embed_tet, cage.embed_weights, cage.render = et, ew, render
+    elif et is not None and ew is not None and with_render:
+        # a VTU copied without its OBJ: say so, since collisions and previews then use the cage's
+        # own boundary instead of the artist's mesh
+        logging.getLogger("muscle_cli").warning(
+            "%s embeds a render mesh but its sidecar %s is missing: the cage's boundary stands in for it "
+            "(collisions, previews; no --render-out); copy %s along with the VTU", p, side, side.name)
     return cage
 
