@@ -3,7 +3,8 @@
 Hard nodes take the manipulator's position (and so its velocity) exactly and leave the system;
 soft nodes are springs ``k/2 |x - t(t)|^2`` to the manipulated target; sliding nodes are held to a
 surface along its normal only, ``k/2 ((x - c) . n)^2`` with the closest point ``c`` and normal ``n``
-refreshed once per Newton iteration (docs/REFERENCES.md "Constraints").
+taken at each step's start and held for the step (`muscle_cli.fem.terms.SlidingTerm` says why;
+docs/REFERENCES.md "Constraints").
 """
 
 from __future__ import annotations

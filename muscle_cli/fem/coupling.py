@@ -7,8 +7,10 @@ with barycentric weights ``b`` (fixed from then on), and the rest offset ``r = x
 
 - soft (a tie): ``k/2 |u|^2``; Hessian ``k (c c^T) (x) I3`` with ``c = [1, -b0, -b1, -b2]``;
 - sliding (free along the surface): ``k/2 (u . n)^2``, ``n`` the unit normal of the bound
-  triangle, refreshed at the start of every Newton iteration and held fixed within it (as the
-  sliding constraints on bones are, docs/REFERENCES.md "Constraints"); Hessian ``k (c c^T) (x) (n n^T)``.
+  triangle, refreshed at the start of every Newton iteration and held fixed within it (a bound
+  triangle's normal changes smoothly; the sliding constraints on bones, whose closest triangle can
+  switch, are held per step instead: `muscle_cli.fem.terms.SlidingTerm`, docs/REFERENCES.md
+  "Constraints"); Hessian ``k (c c^T) (x) (n n^T)``.
 
 Both act on the two muscles at once (equal and opposite forces, momentum conserved) and are
 implicit: each tie is a 4-node "coupling element" ``[i, j0, j1, j2]`` of the solver's sparsity

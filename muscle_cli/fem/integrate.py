@@ -223,10 +223,11 @@ class Term(Protocol):
     ``x_n`` to time ``t1`` (moving colliders take their pose at ``t1`` there).
     ``begin_iteration(x, t)`` refreshes whatever is held fixed within one Newton iteration
     (closest points, active contact sets). ``energy(x)`` (J) must be consistent with what
-    ``add`` differentiates. ``add(x, grad, node_blocks, tet_blocks)`` adds its gradient into
-    ``grad`` (n,3) N, its per-node 3x3 Hessian blocks into ``node_blocks`` (n,3,3) N/m, and
-    returns a list of (tet indices (k,), 12x12 blocks (k,12,12)) for couplings inside tets, and
-    its energy."""
+    ``add`` differentiates. ``add(x, grad, node_blocks)`` adds its gradient into ``grad`` (n,3)
+    N and its per-node 3x3 Hessian blocks into ``node_blocks`` (n,3,3) N/m, and returns
+    ``(energy J, blocks)``: a list of (tet indices (k,), 12x12 blocks (k,12,12)) for couplings
+    inside tets (coupling elements for the fascia ties). A term whose Hessian has no per-node
+    blocks says so with ``node_blocks = False`` (contact)."""
 
     name: str
 
