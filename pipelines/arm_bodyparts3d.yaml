@@ -172,4 +172,7 @@ steps:
     report: ${out}/simulate.json
     preview: ${out}/simulate.png
     plot: ${out}/simulate_plot.png
+    collision-offset: 0.0002      # m: the placements' 0.2 mm hull (with 1 mm, every vertex placed
+                                  # 0.2-1 mm from a bone is pushed at step 1: 81 of 100 steps
+                                  # unconverged against 3, and twice the time)
     muscle-collisions: false

@@ -218,6 +218,26 @@ def test_arm_yaml_is_the_papers_workflow(cli, monkeypatch):
         assert flag in cmds[8]
 
 
+def test_arm_bodyparts3d_yaml_places_the_muscles_against_each_other(cli, monkeypatch):
+    """pipelines/arm_bodyparts3d.yaml (make demo-real), as --dry-run shows it: each muscle placed
+    against its bones and the muscles placed before it, every placement and the contraction with
+    the 0.2 mm hull the scan meshes need (the YAML says why), the sculpt resolved 0.2 mm short."""
+    monkeypatch.chdir(ROOT)
+    r = cli("run", "pipelines/arm_bodyparts3d.yaml", "--dry-run")
+    assert r.code == 0, r.err
+    cmds = [ln for ln in r.out.splitlines() if ln.startswith("muscle ")]
+    assert [c.split()[1] for c in cmds] == ["check", "tetra", "tetra", "tetra", "place", "place", "place", "brush",
+                                            "sculpt-resolve", "wrap", "simulate"]
+    o, d = "build/arm_bodyparts3d", "sample_data/bodyparts3d"
+    brach, long_, short = cmds[4], cmds[5], cmds[6]
+    assert "--muscle" not in brach and brach.count("--bone ") == 3
+    assert f"--bone {d}/FMA23130.stl --bone {d}/FMA23464.stl --muscle {o}/brachialis_placed.vtu " in long_
+    assert f"--muscle {o}/brachialis_placed.vtu --muscle {o}/long_placed.vtu " in short
+    for c in (brach, long_, short, cmds[10]):
+        assert "--collision-offset 0.0002 " in c + " "
+    assert "--units mm --offset 0.2 " in cmds[8] + " "
+
+
 def test_values_mappings_lists_flags_and_quoting(cli, work):
     """A mapping for a text option becomes JSON, numbers lists join with commas, flags come and
     go, null leaves an option out; the dry-run quotes for the shell."""
