@@ -1,6 +1,7 @@
 """The colliders of a placement: bones and other muscles, all rigid while one muscle is placed.
 
-Each bone is a grid SDF of its surface (`muscle_cli.geometry.sdf`, cached on disk). Each other
+Each bone is a grid SDF of its surface (`muscle_cli.geometry.sdf`, cached on disk when a cache
+folder is given, else built in memory). Each other
 muscle is, by default, a grid SDF of its render surface too (``muscle_collider="sdf"``), or the
 exact BVH distance to it (``"bvh"``, the paper's choice).
 
@@ -20,11 +21,18 @@ muscles deform, so `muscle simulate` keeps the BVH (refitted each step).
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 MUSCLE_COLLIDERS = ("sdf", "bvh")
+
+
+def default_cache_dir() -> Path:
+    """The CLI's SDF cache folder: $XDG_CACHE_HOME/muscle_cli/sdf (default ~/.cache/...)."""
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "muscle_cli" / "sdf"
 
 
 @dataclass
@@ -41,13 +49,17 @@ class Colliders:
 
 def _grid(V, T, voxel, offset, cache):
     """The SDFCollider of surface V (n,3) m, T (t,3) int64: voxel m (None: `default_voxel`),
-    padded by 4 voxels plus twice the collision offset (m), via the disk cache; and its info."""
+    padded by 4 voxels plus twice the collision offset (m), via the disk cache (None: built in
+    memory, nothing read or written); and its info."""
     from muscle_cli.fem.colliders import SDFCollider
-    from muscle_cli.geometry.sdf import default_voxel, load_or_build
+    from muscle_cli.geometry.sdf import GridSDF, default_voxel, load_or_build
 
     vox = voxel if voxel else default_voxel(V)
     t0 = time.perf_counter()
-    sdf, hit = load_or_build(V, T, vox, 4 * vox + 2 * offset, cache)
+    if cache is None:
+        sdf, hit = GridSDF.build(V, T, vox, 4 * vox + 2 * offset), False
+    else:
+        sdf, hit = load_or_build(V, T, vox, 4 * vox + 2 * offset, cache)
     info = {"voxel_m": vox, "shape": list(sdf.shape), "cache_hit": bool(hit), "time_s": time.perf_counter() - t0}
     return SDFCollider(sdf), info
 
@@ -58,7 +70,8 @@ def placement_colliders(bones, muscles, *, offset, voxel=None, cache=None, muscl
     bones : list of (path, V (n,3) float64 m, T (t,3) int64); muscles : the same for each other
     muscle's render surface at its current pose. offset : collision offset, m (the grids' padding
     covers it). voxel : SDF voxel edge, m, for every grid (None: from each surface's size).
-    cache : folder of cached SDFs. muscle_collider : "sdf" or "bvh" (module docstring)."""
+    cache : folder of cached SDFs (None: no cache, the grids are built in memory).
+    muscle_collider : "sdf" or "bvh" (module docstring)."""
     if muscle_collider not in MUSCLE_COLLIDERS:
         raise ValueError(f"muscle_collider: expected one of {MUSCLE_COLLIDERS}, got {muscle_collider!r}")
     out = Colliders()
