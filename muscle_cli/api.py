@@ -3,8 +3,11 @@
 >>> from muscle_cli import api                                           # doctest: +SKIP
 >>> res = api.tetra("sample_data/biceps.obj", api.TetraConfig(target_tets=400))
 >>> res.cage.points.shape, res.report["tets"]
+>>> placed = api.place(res.cage, "sample_data/place_biceps.json", api.PlaceConfig(steps=3),  # doctest: +SKIP
+...                    bones=["sample_data/humerus.obj"])
+>>> placed.cage.points, placed.render_points, placed.report["max_penetration_m"]
 
-Each step takes paths or in-memory objects (`Cage`, `ObjMesh`), a typed config validated when it
+Each step takes paths or in-memory objects (`Cage`, `ObjMesh`, `ConstraintSet`), a typed config validated when it
 is made (`InputError` naming the field), and optional output paths (None: nothing is written; what
 is written goes through the same atomic, non-destructive outputs as the CLI). It returns a result
 dataclass: the objects made, the report as a dict, the files written. Errors are `InputError`
@@ -16,9 +19,11 @@ from __future__ import annotations
 
 from muscle_cli.errors import ComputeError, InputError
 from muscle_cli.io.cage import Cage, read_cage
+from muscle_cli.io.constraints import ConstraintSet, read_constraints
 from muscle_cli.io.meshes import read_surface
 from muscle_cli.io.obj import ObjMesh
+from muscle_cli.workflows.place import PlaceConfig, PlaceResult, place
 from muscle_cli.workflows.tetra import TetraConfig, TetraResult, tetra
 
-__all__ = ["tetra", "TetraConfig", "TetraResult", "Cage", "ObjMesh", "read_cage", "read_surface",
-           "InputError", "ComputeError"]
+__all__ = ["tetra", "TetraConfig", "TetraResult", "place", "PlaceConfig", "PlaceResult", "Cage", "ObjMesh",
+           "ConstraintSet", "read_cage", "read_surface", "read_constraints", "InputError", "ComputeError"]

@@ -5,9 +5,11 @@ from __future__ import annotations
 
 import builtins
 import io
+import json
 import math
 import os
 import re
+import sys
 import tempfile
 from dataclasses import fields
 
@@ -50,16 +52,29 @@ def test_readme_example_runs_and_matches_the_cli_bitwise(cli_cage, tmp_path, mon
     assert side.read_bytes() == cli_cage.with_name("biceps.render.obj").read_bytes()
 
 
+def _in_ctypes_probe() -> bool:
+    """Whether the caller runs inside `ctypes.util.find_library`, whose gcc/ld probe writes a
+    temporary file (in $TMPDIR, deleted at once): pypardiso looks up MKL that way each time a
+    solver is set up, on the command line as in the API. Not an output."""
+    f = sys._getframe(2)
+    while f is not None:
+        if f.f_code.co_filename.replace(os.sep, "/").endswith("ctypes/util.py"):
+            return True
+        f = f.f_back
+    return False
+
+
 def forbid_writes(mp: pytest.MonkeyPatch) -> None:
     """Make any attempt to open a file for writing, make a temp, a folder or rename fail, except
-    in a ``__pycache__`` folder (numba's ``cache=True`` compiled kernels, not an output)."""
+    in a ``__pycache__`` folder (numba's ``cache=True`` compiled kernels, not an output) and
+    ctypes' library probe (`_in_ctypes_probe`)."""
     real_open = builtins.open
     real = {(mod, name): getattr(mod, name) for mod, name in ((os, "replace"), (os, "rename"), (os, "link"),
                                                               (os, "mkdir"), (tempfile, "mkstemp"),
                                                               (tempfile, "mkdtemp"))}
 
     def guarded_open(file, mode="r", *a, **k):
-        if any(c in mode for c in "wax+") and "__pycache__" not in str(file):
+        if any(c in mode for c in "wax+") and "__pycache__" not in str(file) and not _in_ctypes_probe():
             raise AssertionError(f"opened {file} for writing ({mode})")
         return real_open(file, mode, *a, **k)
 
@@ -112,7 +127,7 @@ def test_tetra_config_refuses_bad_floats_naming_the_field(value):
         with pytest.raises(api.InputError) as e:
             api.TetraConfig(**{name: value, **extra.get(name, {})})
         msg = str(e.value)
-        assert msg.startswith(f"TetraConfig.{name}: ") and "\n" not in msg, msg
+        assert msg.startswith(f"TetraConfig.{name} (--{name.replace('_', '-')}): ") and "\n" not in msg, msg
         assert ("finite" in msg) if not math.isfinite(value) else ("not in the range" in msg), msg
 
 
@@ -133,6 +148,159 @@ def test_tetra_config_checks_how_options_combine():
 
     with pytest.raises(api.InputError, match="--target-tets and --max-volume both given"):
         api.TetraConfig(target_tets=100, max_volume=1e-7)
-    with pytest.raises(api.InputError, match="TetraConfig.mesher: 'gmsh'"):
+    with pytest.raises(api.InputError, match=r"TetraConfig.mesher \(--mesher\): 'gmsh'"):
         api.TetraConfig(mesher="gmsh")
     assert api.TetraConfig().target == 2000 and api.TetraConfig(max_volume=1e-7).target is None
+
+
+# -- place ----------------------------------------------------------------------------------------
+STEPS = 3   # a few steps of the sample biceps against the humerus and a neighbour: seconds
+
+
+@pytest.fixture(scope="module")
+def place_scene(cli_cage, tmp_path_factory):
+    """The CLI's placement of the 400-tet biceps (--steps 3) against the humerus and another
+    muscle (the same cage moved 15 mm sideways, so that they overlap), with an SDF cache; returns
+    (the scene folder, the CLI's outputs folder)."""
+    from muscle_cli.cli import main
+    from muscle_cli.io.cage import read_cage, render_sidecar, write_cage
+
+    d = tmp_path_factory.mktemp("place")
+    c = read_cage(cli_cage)
+    shift = np.array([0.015, 0.0, 0.0])
+    c.points = c.points + shift
+    c.render = c.render.copy_with(c.render.vertices + shift)
+    write_cage(d / "other.vtu", c, render_path=render_sidecar(d / "other.vtu"))
+    out = d / "cli"
+    with pytest.raises(SystemExit) as e:
+        main(["place", str(cli_cage), "--constraints", str(SAMPLE / "place_biceps.json"), "--bone",
+              str(SAMPLE / "humerus.obj"), "--muscle", str(d / "other.vtu"), "--steps", str(STEPS), "-o",
+              str(out / "p.vtu"), "--render-out", str(out / "p.obj"), "--report", str(out / "r.json"),
+              "--sdf-cache", str(d / "sdf"), "-q"])
+    assert e.value.code in (0, None)
+    return d, out
+
+
+def test_place_in_memory_matches_the_cli_bitwise_and_writes_nothing(cli_cage, place_scene, tmp_path, monkeypatch):
+    from muscle_cli import api
+
+    d, out = place_scene
+    cage = api.read_cage(cli_cage)                     # everything read before the guard
+    constraints = api.read_constraints(SAMPLE / "place_biceps.json")
+    hum = api.read_surface(SAMPLE / "humerus.obj")
+    other = api.read_cage(d / "other.vtu")
+    want = api.read_cage(out / "p.vtu")
+    dirs = {k: tmp_path / k for k in ("cwd", "home", "cache", "tmp")}
+    for p in dirs.values():
+        p.mkdir()
+    monkeypatch.chdir(dirs["cwd"])
+    monkeypatch.setenv("HOME", str(dirs["home"]))
+    monkeypatch.setenv("XDG_CACHE_HOME", str(dirs["cache"]))
+    monkeypatch.setattr(tempfile, "tempdir", str(dirs["tmp"]))   # where ctypes' probe makes (and removes) its file
+    config = api.PlaceConfig(steps=STEPS)              # sdf_cache None: the SDFs are built in memory
+    with pytest.MonkeyPatch.context() as mp:
+        forbid_writes(mp)
+        res = api.place(cage, constraints, config, bones=[("humerus", hum.vertices, hum.triangles)], muscles=[other])
+    assert [list(p.iterdir()) for p in dirs.values()] == [[], [], [], []]
+    assert res.outputs == []
+    for a, b in ((res.cage.points, want.points), (res.cage.rest, want.rest),
+                 (res.render_points, want.render_points())):
+        assert a.dtype == b.dtype and np.array_equal(a, b)
+    cli_rep = json.loads((out / "r.json").read_text())
+    assert res.report["scene"]["colliders"] == ["humerus", "other"] == cli_rep["scene"]["colliders"]
+    assert [g["cache_hit"] for g in res.report["scene"]["sdf"]] == [False, False]
+    for k in ("max_penetration_m", "max_penetration_before_m", "volume_change", "hard_node_error_m", "steps",
+              "newton_iterations", "settled", "options", "components"):
+        assert res.report[k] == cli_rep[k], k
+    assert res.report["inputs"] == {} and res.report["outputs"] == []
+    assert res.summary.startswith(f"{STEPS} steps in ") and res.warnings   # 3 steps: not at rest
+
+
+def test_place_with_outputs_writes_the_cli_bytes(cli_cage, place_scene, tmp_path):
+    from muscle_cli import api
+
+    d, out = place_scene
+    config = api.PlaceConfig(steps=STEPS, sdf_cache=d / "sdf")
+    res = api.place(str(cli_cage), SAMPLE / "place_biceps.json", config, bones=[SAMPLE / "humerus.obj"],
+                    muscles=[d / "other.vtu"], output=tmp_path / "p.vtu", render_out=tmp_path / "p.obj",
+                    report=tmp_path / "r.json")
+    names = ["p.vtu", "p.render.obj", "p.obj", "r.json"]
+    assert res.outputs == [tmp_path / n for n in names]
+    for n in names[:3]:
+        assert (tmp_path / n).read_bytes() == (out / n).read_bytes(), n
+    rep, cli_rep = json.loads((tmp_path / "r.json").read_text()), json.loads((out / "r.json").read_text())
+    assert rep == res.report and list(rep) == list(cli_rep)
+    assert rep["inputs"] == cli_rep["inputs"] and rep["scene"]["colliders"] == cli_rep["scene"]["colliders"]
+    assert [g["cache_hit"] for g in rep["scene"]["sdf"]] == [True, True]     # the CLI's cache, reused
+    # nothing is overwritten without overwrite=True, before any computing
+    with pytest.raises(api.InputError, match="file exists; pass --overwrite"):
+        api.place(str(cli_cage), SAMPLE / "place_biceps.json", config, output=tmp_path / "p.vtu")
+
+
+PLACE_FLOATS = {"youngs", "poisson", "density", "dt", "duration", "settle_max", "settle_tol", "tol",
+                "damping_stiffness", "damping_mass", "collision_offset", "contact_stiffness", "contact_damping",
+                "contact_ramp", "voxel"}
+
+
+@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf, -1.0])
+def test_place_config_refuses_bad_floats_naming_the_option(value):
+    from muscle_cli import api
+
+    names = float_fields(api.PlaceConfig)
+    assert set(names) == PLACE_FLOATS
+    for name in names:
+        with pytest.raises(api.InputError) as e:
+            api.PlaceConfig(**{name: value})
+        msg = str(e.value)
+        assert msg.startswith(f"PlaceConfig.{name} (--{name.replace('_', '-')}): ") and "\n" not in msg, msg
+        assert ("finite" in msg) if not math.isfinite(value) else ("not in the range" in msg), msg
+    with pytest.raises(api.InputError, match=r"^--settle .*: expected a time in s \(a number >= 0\) or auto$"):
+        api.PlaceConfig(settle=value)
+
+
+def test_place_config_refuses_bad_integers_choices_and_combinations():
+    from muscle_cli import api
+
+    cases = [({"steps": 0}, r"PlaceConfig.steps \(--steps\): 0 is not in the range x>=1"),
+             ({"steps": 2.5}, r"PlaceConfig.steps \(--steps\): 2.5 is not an integer"),
+             ({"max_steps": 0}, r"PlaceConfig.max_steps \(--max-steps\): 0 is not in the range x>=1"),
+             ({"newton": 0}, r"--newton 0: expected at least 1"),
+             ({"material": "rubber"}, r"PlaceConfig.material \(--material\): 'rubber'; expected one of stvk, "),
+             ({"muscle_collider": "mesh"}, r"PlaceConfig.muscle_collider \(--muscle-collider\): 'mesh'"),
+             ({"units": "in"}, r"PlaceConfig.units \(--units\): 'in'"),
+             ({"steps": 3, "duration": 1.0}, r"--steps and --duration: give one of them"),
+             ({"steps": 11, "max_steps": 10}, r"--steps 11: more than --max-steps 10"),
+             ({"duration": 1.0, "dt": 1e-3, "max_steps": 10}, r"--duration 1 s: at --dt 0.001 s that is 1e\+03 time"),
+             ({"settle": "auto", "duration": 1.0}, r"--settle auto and --duration: give one of them"),
+             ({"settle": "soon"}, r"--settle soon: expected a time in s")]
+    for kwargs, message in cases:
+        with pytest.raises(api.InputError, match=message):
+            api.PlaceConfig(**kwargs)
+    assert api.PlaceConfig(settle=" Auto ").settle_auto and api.PlaceConfig(settle="0.5").settle == 0.5
+    assert api.PlaceConfig().settle == 0.25 and not api.PlaceConfig().settle_auto
+
+
+def test_place_options_are_the_config_fields():
+    """Every `muscle place` setting is a PlaceConfig field with the same default and range."""
+    import click
+
+    from muscle_cli.commands.place import command
+    from muscle_cli.workflows.config import field_range
+    from muscle_cli.workflows.place import PlaceConfig
+
+    ctx = click.Context(command)
+    opts = {p.name: p for p in command.params}
+    renamed = {"muscle_name": "name", "step_limit": "max_steps"}
+    not_settings = {"cage_path", "constraints_path", "output", "render_out", "bones", "muscles", "overwrite",
+                    "report_path", "preview_path", "verbose", "quiet"}
+    cfg = {f.name: f for f in fields(PlaceConfig)}
+    for pname, p in opts.items():
+        if pname in not_settings:
+            continue
+        name = renamed.get(pname, pname)
+        assert name in cfg, name
+        default, given = cfg[name].default, p.get_default(ctx)
+        assert given == default or (name == "settle" and float(given) == default), name
+        if "range" in cfg[name].metadata and name != "newton":   # --newton: checked after click, as before
+            assert p.type._describe_range() == field_range(PlaceConfig, name).describe(), name
+    assert set(cfg) == {renamed.get(n, n) for n in opts} - not_settings

@@ -3,9 +3,10 @@
 A config is a frozen dataclass whose numeric fields carry a `Range` in their metadata
 (`number`). `validate_fields` checks every such field once, when the config is made (its
 ``__post_init__``): a finite number of the right kind within the range, else an `InputError`
-naming the field (``TetraConfig.min_dihedral: nan is not a finite number; ...``). The CLI builds
-its option types from the same ranges (`muscle_cli.commands.options.config_type`), so the
-command line and the Python API accept exactly the same values.
+naming the field and its CLI option (``TetraConfig.min_dihedral (--min-dihedral): nan is not a
+finite number; ...``; a field ``x_y`` is the option ``--x-y``). The CLI builds its option types
+from the same ranges (`muscle_cli.commands.options.config_type`), so the command line and the
+Python API accept exactly the same values.
 """
 
 from __future__ import annotations
@@ -82,7 +83,7 @@ def validate_fields(cfg) -> None:
     """Check every ranged and every choice field of the dataclass ``cfg`` (None means unset)."""
     for f in fields(cfg):
         v = getattr(cfg, f.name)
-        where = f"{type(cfg).__name__}.{f.name}"
+        where = f"{type(cfg).__name__}.{f.name} (--{f.name.replace('_', '-')})"  # the field and its CLI option
         if v is None:
             continue
         if "range" in f.metadata:
