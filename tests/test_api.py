@@ -41,6 +41,8 @@ def cli_cage(tmp_path_factory):
 
 
 def test_readme_example_runs_and_matches_the_cli_bitwise(cli_cage, tmp_path, monkeypatch):
+    from muscle_cli.cli import main
+
     (tmp_path / "sample_data").symlink_to(SAMPLE)
     code = readme_api_example()
     assert f"target_tets={TETS}" in code  # the settings cli_cage uses
@@ -50,6 +52,17 @@ def test_readme_example_runs_and_matches_the_cli_bitwise(cli_cage, tmp_path, mon
     assert out.read_bytes() == cli_cage.read_bytes()
     side = out.with_name("biceps.render.obj")
     assert side.read_bytes() == cli_cage.with_name("biceps.render.obj").read_bytes()
+    # and its place example: the command's bytes for the same settings
+    assert "PlaceConfig(steps=3," in code
+    ref = tmp_path / "cli_place"
+    with pytest.raises(SystemExit) as e:
+        main(["place", str(cli_cage), "--constraints", str(SAMPLE / "place_biceps.json"), "--bone",
+              str(SAMPLE / "humerus.obj"), "--steps", "3", "-o", str(ref / "p.vtu"), "--render-out",
+              str(ref / "p.obj"), "--sdf-cache", str(tmp_path / "sdf"), "-q"])
+    assert e.value.code in (0, None)
+    for mine, cli in (("biceps_placed.vtu", "p.vtu"), ("biceps_placed.render.obj", "p.render.obj"),
+                      ("biceps_placed.obj", "p.obj")):
+        assert (tmp_path / "build" / mine).read_bytes() == (ref / cli).read_bytes(), mine
 
 
 def _in_ctypes_probe() -> bool:
