@@ -317,3 +317,19 @@ def test_place_options_are_the_config_fields():
         if "range" in cfg[name].metadata and name != "newton":   # --newton: checked after click, as before
             assert p.type._describe_range() == field_range(PlaceConfig, name).describe(), name
     assert set(cfg) == {renamed.get(n, n) for n in opts} - not_settings
+
+
+def test_place_refuses_inputs_of_the_wrong_kind(cli_cage):
+    from muscle_cli import api
+
+    cs = SAMPLE / "place_biceps.json"
+    with pytest.raises(api.InputError, match="^cage: expected a cage file path or a Cage, got int$"):
+        api.place(42, cs)
+    with pytest.raises(api.InputError, match="^constraints: expected a constraints JSON path or a ConstraintSet"):
+        api.place(cli_cage, {"constraints": []})
+    with pytest.raises(api.InputError, match=r"^bones\[0\]: expected a surface path or a \(name, V"):
+        api.place(cli_cage, cs, bones=[np.zeros((3, 3))])
+    with pytest.raises(api.InputError, match=r"^bone b: triangles reference vertices outside 0 to 2$"):
+        api.place(cli_cage, cs, bones=[("b", np.eye(3), np.array([[0, 1, 3]]))])
+    with pytest.raises(api.InputError, match=r"^muscles\[0\]: expected a cage file path or a Cage, got dict$"):
+        api.place(cli_cage, cs, muscles=[{}])

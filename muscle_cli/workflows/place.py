@@ -229,6 +229,8 @@ def _read_cage(run: _Run, cage) -> None:
         _check_cage(cage, run.label)
         run.units = rep["units"] = cfg.units or cage.units
         run.name = cfg.name or (Path(cage.path).stem if cage.path is not None else "muscle")
+    elif not _is_path(cage):
+        raise InputError(f"cage: expected a cage file path or a Cage, got {type(cage).__name__}")
     else:
         run.cage, run.label = read_cage_file(cage, cfg.units), str(cage)
         run.units = rep["units"] = run.cage.units
@@ -244,6 +246,9 @@ def _read_constraints(run: _Run, constraints) -> None:
 
     if isinstance(constraints, ConstraintSet):
         cs, where = constraints, str(constraints.path)
+    elif not _is_path(constraints):
+        raise InputError(f"constraints: expected a constraints JSON path or a ConstraintSet, got "
+                         f"{type(constraints).__name__}")
     else:
         cs, where = read_constraints(constraints), str(constraints)
         run.rep.input("constraints", constraints)
@@ -310,6 +315,8 @@ def _read_colliders(run: _Run, bones, muscles) -> None:
             name = Path(m.path).stem if m.path is not None else f"muscle{i + 1}"
             run.muscle_vt.append((name, *_muscle_surface(m)))
             continue
+        if not _is_path(m):
+            raise InputError(f"muscles[{i}]: expected a cage file path or a Cage, got {type(m).__name__}")
         run.muscle_vt.append((m, *other_surface(Path(m), run.units, run.units_from)))
         rep.input(f"muscle:{Path(m).name}", m)
     run.built = placement_colliders(run.bone_vt, run.muscle_vt, offset=cfg.collision_offset, voxel=cfg.voxel,
