@@ -121,16 +121,28 @@ def tetra_preview(path: str | Path, X: np.ndarray, T: np.ndarray, fibre: np.ndar
     p.close()
 
 
+def _depth_title(d: np.ndarray, attached: np.ndarray | None) -> str:
+    """"max penetration X mm, N vertices inside" of depths d (k,) m, the attachments' apart."""
+    def part(x):
+        return f"{1e3 * float(np.max(x)) if len(x) else 0:.2f} mm, {int(np.count_nonzero(x > 0))} vertices inside"
+
+    if attached is None or not np.any(attached):
+        return "max penetration " + part(d)
+    return f"max penetration {part(d[~attached])}; attachments {part(d[attached])}"
+
+
 def place_preview(path: str | Path, render_V0: np.ndarray, render_V1: np.ndarray, render_F: np.ndarray,
                   depth0: np.ndarray, depth1: np.ndarray, scene: list, *, title: str = "",
-                  size=(1600, 900), view=(1.0, 0.35, 0.0)) -> None:
+                  size=(1600, 900), view=(1.0, 0.35, 0.0), attached: np.ndarray | None = None) -> None:
     """PNG at ``path``: the render mesh before (``render_V0`` (k,3) m) and after placement
     (``render_V1``), faces ``render_F`` (f,3), coloured by penetration depth into the colliders
     (``depth0``/``depth1`` (k,) m, >= 0; muscle pink = clear, yellow to purple = 0 to 2 mm or
     more), with the scene's other surfaces (``scene``: list of (name, V (n,3) m, F (f,3),
     colour)) translucent around it. The camera looks horizontally from the side where the
     initial penetration is (else along ``view``, default lateral and slightly anterior in the
-    sample arm's frame) and frames the muscle, not the whole scene."""
+    sample arm's frame) and frames the muscle, not the whole scene. ``attached`` (k,) bool: the
+    attachment vertices, which place keeps from colliding with muscles: the titles give their
+    depth apart from the others' (both are coloured)."""
     pv = _pyvista()
     both = np.vstack([render_V0, render_V1])
     c = 0.5 * (both.min(axis=0) + both.max(axis=0))
@@ -157,9 +169,7 @@ def place_preview(path: str | Path, render_V0: np.ndarray, render_V1: np.ndarray
                    show_scalar_bar=bool(col))
         for _name, SV, SF, colour in scene:
             p.add_mesh(_polydata(pv, SV, SF), color=colour, opacity=0.35, smooth_shading=True)
-        p.add_text(f"{title} {label}: max penetration {1e3 * float(np.max(d)) if len(d) else 0:.2f} mm, "
-                   f"{int(np.count_nonzero(d > 0))} vertices inside",
-                   font_size=10, color="black")
+        p.add_text(f"{title} {label}: " + _depth_title(d, attached), font_size=10, color="black")
         p.camera.focal_point = c
         p.camera.position = c + eye * 4.0 * ext
         p.camera.up = (0.0, 0.0, 1.0)

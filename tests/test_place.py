@@ -248,3 +248,15 @@ def test_bad_settle_and_ramp_options(cli, cages, tmp_path, args, message):
     r = cli("place", cages / "biceps.vtu", "--constraints", SAMPLE / "place_biceps.json", "-o", tmp_path / "p.vtu", *args)
     assert r.code == 2 and message in r.err and len(r.err.strip().splitlines()) == 1, r.err
     assert not (tmp_path / "p.vtu").exists()
+
+
+def test_preview_titles_give_the_attachments_depth_apart():
+    """The place preview's titles: the depth of the vertices that collide with muscles, then the
+    attachments' (which do not), so a shared tendon's overlap is not read as a failed contact."""
+    from muscle_cli.render import _depth_title
+
+    d = np.array([0.0, 1e-3, 2.5e-3, 0.0, 4e-4])
+    assert _depth_title(d, None) == "max penetration 2.50 mm, 3 vertices inside"
+    att = np.array([False, False, True, True, False])
+    assert _depth_title(d, att) == "max penetration 1.00 mm, 2 vertices inside; attachments 2.50 mm, 1 vertices inside"
+    assert _depth_title(d, np.zeros(5, dtype=bool)) == _depth_title(d, None)     # none attached: no split

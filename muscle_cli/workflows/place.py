@@ -505,7 +505,8 @@ def _write(outs, paths: dict, run: _Run, placed) -> None:
         d0, d1 = _depth(run.contact, cage.points, k), _depth(run.contact, placed.points, k)
         outs.write(paths["preview"], lambda p: place_preview(p, cage.render_points(cage.points),
                                                              cage.render_points(placed.points), render.triangles,
-                                                             d0, d1, scene, title=run.name))
+                                                             d0, d1, scene, title=run.name,
+                                                             attached=run.attached))
         run.rep.component("preview")
 
 
