@@ -379,6 +379,7 @@ def test_penetration_splits_colliding_and_excluded_vertices():
     z = np.einsum("kj,kj->k", w, X[T[tet]][:, :, 2])
     depth = lambda m: max(0.0, float(-(z[m] - 0.05).min()))
     assert depth(ex) > 0 and depth(~ex) > 0 and depth(ex) != depth(~ex)   # both sets reach inside
+    # 1e-15 m: the same embedded points summed in another order (numba vs einsum), ~1e-17 m apart
     assert term.penetration(X, "colliding")[0] == pytest.approx(depth(~ex), abs=1e-15)
     assert term.penetration(X, "excluded")[0] == pytest.approx(depth(ex), abs=1e-15)
     assert term.penetration(X)[0] == pytest.approx(max(depth(ex), depth(~ex)), abs=1e-15)

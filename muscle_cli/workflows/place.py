@@ -161,12 +161,6 @@ class _Collect:
         self.lines.append(msg % args if args else msg)
 
 
-def tet_volume(x, tets) -> float:
-    """The signed volume, m^3, of the tets (m,4) at positions x (n,3) m."""
-    a = x[tets[:, 0]]
-    return float(np.einsum("ij,ij->i", x[tets[:, 1]] - a, np.cross(x[tets[:, 2]] - a, x[tets[:, 3]] - a)).sum() / 6.0)
-
-
 def _depth(contact, x, k):
     """(k,) m: depth of each render vertex inside the colliders (0 when outside)."""
     if contact is None:
@@ -446,7 +440,9 @@ def _outcome(run: _Run, stats: list, watch) -> list[int]:
     f["pen_after"] = contact.penetration(x, "colliding") if contact else []
     nb, cnames = len(run.bone_vt), run.built.names
     f["pen_att"] = (dict(zip(cnames[nb:], contact.penetration(x, "excluded")[nb:])) if run.attached.any() else {})
-    f["v0"], f["v1"] = tet_volume(run.X, run.cage.tets), tet_volume(x, run.cage.tets)
+    from muscle_cli.geometry.tetmesh import total_volume
+
+    f["v0"], f["v1"] = total_volume(run.X, run.cage.tets), total_volume(x, run.cage.tets)
     unconverged = check_outcome(stats, f["steps"], fail_on_nonconvergence=cfg.fail_on_nonconvergence,
                                 allow_inverted=cfg.allow_inverted, where=run.label)
     if cfg.fail_on_unsettled and not rest["settled"]:
