@@ -325,3 +325,43 @@ def test_a_marked_cage_of_the_wrong_size_says_how_it_was_made(cli, tmp_path):
     assert r.code == 0 and _check_stderr_lines(r) == [
         f"muscle check: {p}: 307 m long (its field data 'units' says m): was it made from a mesh in mm without "
         "--units mm?"]
+
+
+# --- length options follow --units ------------------------------------------------------------
+def _cube_obj(path: Path, half: float) -> Path:
+    """A closed cube of side ``2 * half`` (in the file's own units) as an OBJ of 12 triangles."""
+    V = [(x, y, z) for x in (-half, half) for y in (-half, half) for z in (-half, half)]
+    F = [[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+         [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]]
+    path.write_text("".join(f"v {a!r} {b!r} {c!r}\n" for a, b, c in V) + "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in F))
+    return path
+
+
+def test_tetra_length_options_follow_units(cli, tmp_path):
+    """A 4 cm cube meshed as it is, given once in m with lengths in m and once in cm with the same
+    lengths in cm: the volume bound, the --enclose margin and the origin/insertion selectors mean
+    the same lengths, so the cages are the same (to round-off: the cm file's coordinates become
+    metres by one multiplication, within 1 ulp of the m file's) and the reports' SI figures agree."""
+    runs = {}
+    for units, s in (("m", 1.0), ("cm", 100.0)):
+        surf = _cube_obj(tmp_path / f"cube_{units}.obj", 0.02 * s)
+        out = tmp_path / f"cube_{units}.vtu"
+        r = cli("tetra", surf, "--units", units, "-o", out, "--max-volume", repr(2e-7 * s ** 3), "--enclose",
+                "--enclose-margin", repr(1e-3 * s), "--report", tmp_path / f"{units}.json",
+                "--origin", json.dumps({"sphere": {"center": [0, 0, 0.02 * s], "radius": 0.005 * s}}),
+                "--insertion", json.dumps({"sphere": {"center": [0, 0, -0.02 * s], "radius": 0.005 * s}}), "-q")
+        assert r.code == 0, r.err
+        runs[units] = (read_cage(out), json.loads((tmp_path / f"{units}.json").read_text()))
+    (cm_cage, cm_rep), (m_cage, m_rep) = runs["cm"], runs["m"]
+    # a length bound 100x too small or large (the old metres reading of a cm option) changes the tets
+    # by a factor 1e6 and the margin by 100: equal counts and SI figures to 1e-12 rule that out
+    assert cm_rep["tets"] == m_rep["tets"] and cm_cage.n_nodes == m_cage.n_nodes
+    assert cm_rep["options"]["max_volume_m3"] == pytest.approx(2e-7, rel=1e-12)
+    assert m_rep["options"]["max_volume_m3"] == pytest.approx(2e-7, rel=1e-12)
+    for rep in (cm_rep, m_rep):
+        assert rep["enclose"]["margin_m"] == pytest.approx(1e-3, rel=1e-12)
+    assert cm_rep["fibres"]["origin_nodes"] == m_rep["fibres"]["origin_nodes"] > 0
+    assert cm_rep["fibres"]["insertion_nodes"] == m_rep["fibres"]["insertion_nodes"] > 0
+    # both cages are read back in m; round-off of the unit conversions and TetGen's arithmetic on
+    # inputs 1 ulp apart keep nodes within 1e-9 m of each other (on a 40 mm cube: 2.5e-8 relative)
+    np.testing.assert_allclose(cm_cage.points, m_cage.points, rtol=0, atol=1e-9)

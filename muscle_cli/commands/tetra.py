@@ -20,7 +20,7 @@ from muscle_cli.workflows.tetra import (DEFAULT_ENCLOSE_MARGIN, DEFAULT_TARGET, 
               help=f"Aim for this many tets (within 15 %%); picks the cage surface's resolution and the volume bound. "
                    f"Default {DEFAULT_TARGET} when neither --max-volume nor --cage-faces is given.")
 @click.option("--max-volume", type=config_type(TetraConfig, "max_volume"), default=None,
-              help="TetGen's volume bound per tet, in m^3 (SI like every option; --units applies to mesh files).")
+              help="TetGen's volume bound per tet, in --units cubed (m^3 by default).")
 @click.option("--min-dihedral", type=config_type(TetraConfig, "min_dihedral"), default=TetraConfig.min_dihedral, show_default=True,
               help="TetGen's minimum dihedral angle bound, degrees.")
 @click.option("--radius-edge", type=config_type(TetraConfig, "radius_edge"), default=TetraConfig.radius_edge, show_default=True,
@@ -29,7 +29,7 @@ from muscle_cli.workflows.tetra import (DEFAULT_ENCLOSE_MARGIN, DEFAULT_TARGET, 
               help="Isotropically remesh a copy of the surface to about this many triangles first (a cage coarser than the render mesh).")
 @click.option("--render", "render_path", type=FilePath(dir_okay=False), default=None,
               help="Render mesh to embed (default: the input surface at full resolution).")
-@click.option("--origin", default=None, help='Selector JSON for the origin nodes, e.g. \'{"sphere": {"center": [0, 0, 0], "radius": 0.01}}\' (m).')
+@click.option("--origin", default=None, help='Selector JSON for the origin nodes, e.g. \'{"sphere": {"center": [0, 0, 0], "radius": 0.01}}\' (lengths in --units).')
 @click.option("--insertion", default=None, help="Selector JSON for the insertion nodes (default for both: the extreme ends along the principal axis).")
 @click.option("--tendon-fraction", type=config_type(TetraConfig, "tendon_fraction"), default=TetraConfig.tendon_fraction, show_default=True,
               help="Tets with harmonic coordinate u < F or u > 1-F are tendon (region 1).")
@@ -45,7 +45,8 @@ from muscle_cli.workflows.tetra import (DEFAULT_ENCLOSE_MARGIN, DEFAULT_TARGET, 
 @click.option("--enclose", is_flag=True,
               help="Push the cage surface out, locally, until every render vertex is inside it by --enclose-margin (TetGen only).")
 @click.option("--enclose-margin", type=config_type(TetraConfig, "enclose_margin"), default=None,
-              help=f"How far inside the cage every render vertex must be with --enclose, in m. Default {DEFAULT_ENCLOSE_MARGIN:g}.")
+              help=f"How far inside the cage every render vertex must be with --enclose, in --units. "
+                   f"Default {DEFAULT_ENCLOSE_MARGIN * 1000:g} mm.")
 @max_tets_opt
 @units_opt
 @overwrite_opt

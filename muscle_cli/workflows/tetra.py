@@ -49,13 +49,16 @@ class TetraConfig:
     (``min_dihedral`` is ``--min-dihedral``), validated when the config is made.
 
     target_tets, cage_faces : tets to aim for / faces of the cage surface (None: 2,000 tets when
-        neither these nor ``max_volume`` is given). max_volume : m^3 per tet (meshes the surface as it is).
+        neither these nor ``max_volume`` is given). max_volume : volume per tet, in ``units`` cubed
+        (meshes the surface as it is).
     min_dihedral : degrees; radius_edge : TetGen's bounds. origin, insertion : selectors (a
-        `Selector`, its JSON dict or JSON text; lengths in m), both or neither.
+        `Selector`, in m; or its JSON dict or JSON text, lengths in ``units``), both or neither.
     tendon : "fraction" (``tendon_fraction`` of the harmonic field at each end) or "auto" (by
-        shape, ``tendon_ratio`` of the belly's radius). enclose, enclose_margin (m) : push the cage
+        shape, ``tendon_ratio`` of the belly's radius). enclose, enclose_margin (``units``) : push the cage
         out until every render vertex is that far inside. max_tets : refuse a larger cage.
-    units : the unit of the mesh files read and written ("m", "cm", "mm").
+    units : the unit of the mesh files read and written ("m", "cm", "mm") and of the length options
+        (``max_volume``, ``enclose_margin``, the selectors' JSON): a cm scene's ``enclose_margin=0.01``
+        is 0.1 mm. Inside, and in the report, everything is in m.
     """
 
     target_tets: int | None = number(None, TET_COUNT)
@@ -98,8 +101,19 @@ class TetraConfig:
         return DEFAULT_TARGET if none else self.target_tets
 
     @property
+    def scale(self) -> float:
+        """Metres per unit of ``units``."""
+        return UNITS[self.units]
+
+    @property
+    def max_volume_m3(self) -> float | None:
+        """``max_volume`` in m^3."""
+        return None if self.max_volume is None else self.max_volume * self.scale ** 3
+
+    @property
     def margin(self) -> float:
-        return DEFAULT_ENCLOSE_MARGIN if self.enclose_margin is None else self.enclose_margin
+        """The --enclose margin in m (``enclose_margin`` in ``units``, else the default in m)."""
+        return DEFAULT_ENCLOSE_MARGIN if self.enclose_margin is None else self.enclose_margin * self.scale
 
     @property
     def ratio(self) -> float:
@@ -123,10 +137,11 @@ class TetraResult:
     summary: str = ""
 
 
-def parse_selector(text: str, option: str):
+def parse_selector(text: str, option: str, scale: float = 1.0):
     """A constraints-file selector (`box`, `sphere`, `nodes`, `near`, `all`, `any`) from a JSON
-    string given on the command line; lengths in metres; `near` mesh paths relative to the
-    current folder. `InputError` naming the option on bad JSON or a bad selector."""
+    string given on the command line; lengths times ``scale`` give m (the CLI's ``--units``);
+    `near` mesh paths relative to the current folder. `InputError` naming the option on bad JSON or a
+    bad selector."""
     from muscle_cli.io.constraints import parse_selector as parse
     from muscle_cli.io.validate import loads_unique
 
@@ -137,11 +152,12 @@ def parse_selector(text: str, option: str):
                else "nested too deeply" if isinstance(e, RecursionError) else str(e))
         raise InputError(f"{option}: invalid JSON selector ({why}); expected e.g. "
                          '\'{"sphere": {"center": [0, 0, 0], "radius": 0.01}}\'') from None
-    return parse(data, option)
+    return parse(data, option, scale)
 
 
-def _selector(value, option: str):
-    """(Selector or None, its text for messages) from a `Selector`, a JSON dict or JSON text."""
+def _selector(value, option: str, scale: float):
+    """(Selector or None, its text for messages) from a `Selector` (in m), or a JSON dict or JSON
+    text (lengths times ``scale`` give m)."""
     from muscle_cli.io.constraints import Selector
     from muscle_cli.io.constraints import parse_selector as parse
 
@@ -150,8 +166,8 @@ def _selector(value, option: str):
     if isinstance(value, Selector):
         return value, value.describe()
     if isinstance(value, dict):
-        return parse(value, option), json.dumps(value)
-    return parse_selector(value, option), value
+        return parse(value, option, scale), json.dumps(value)
+    return parse_selector(value, option, scale), value
 
 
 def tetgen_failure(e, surface: Path, *, target_tets: int | None, max_volume: float | None, cage_faces: int | None,
@@ -308,8 +324,9 @@ def _read(run: _Run, surface, render, lap, t0: float) -> float:
     t0 = lap("read_and_check", t0)
     run.surf_vol = signed_volume(run.mesh.vertices, run.mesh.triangles)
     if cfg.max_volume is not None and not cfg.target:  # each tet at most max_volume: at least this many
-        check_tets(run.surf_vol / cfg.max_volume, cfg.max_tets,
-                   f"--max-volume {cfg.max_volume:g} m^3 (the surface holds {run.surf_vol:.3g} m^3)")
+        u = cfg.units
+        check_tets(run.surf_vol / cfg.max_volume_m3, cfg.max_tets,
+                   f"--max-volume {cfg.max_volume:g} {u}^3 (the surface holds {run.surf_vol / cfg.scale ** 3:.3g} {u}^3)")
     run.diag = diagnose(run.mesh.vertices, run.mesh.triangles)
     for line in findings(run.diag, cfg.remeshed):
         log.warning(f"{run.label}: {line}")
@@ -319,7 +336,7 @@ def _read(run: _Run, surface, render, lap, t0: float) -> float:
 def _failure_options(run: _Run) -> dict:
     c = run.cfg
     return dict(surface=run.label, target_tets=c.target, max_volume=c.max_volume, cage_faces=c.cage_faces,
-                min_dihedral=c.min_dihedral, radius_edge=c.radius_edge, enclose=c.enclose, margin=c.margin)
+                min_dihedral=c.min_dihedral, radius_edge=c.radius_edge, enclose=c.enclose, margin=c.margin / c.scale)
 
 
 def _mesh(run: _Run, lap, timings, t0: float) -> float:
@@ -329,7 +346,7 @@ def _mesh(run: _Run, lap, timings, t0: float) -> float:
 
     c = run.cfg
     try:
-        run.cm = mesh_cage(run.mesh.vertices, run.mesh.triangles, target_tets=c.target, max_volume=c.max_volume,
+        run.cm = mesh_cage(run.mesh.vertices, run.mesh.triangles, target_tets=c.target, max_volume=c.max_volume_m3,
                            cage_faces=c.cage_faces, radius_edge=c.radius_edge, min_dihedral=c.min_dihedral,
                            mesher=c.mesher)
     except TetGenError as e:
@@ -369,7 +386,7 @@ def _enclose(run: _Run) -> None:
     cm.surface = CageSurface(enc.V, cm.surface.F, cm.surface.h, cm.surface.attempts, cm.surface.thin)
     cm.tetgen_runs += 1
     mend_slivers(cm, boundary_move=0.0)  # the pushed surface stays where it encloses
-    log.info(f"--enclose: {enc.outside_before} render vertices were not inside by {margin:g} m (max "
+    log.info(f"--enclose: {enc.outside_before} render vertices were not inside by {margin * 1000:g} mm (max "
              f"{enc.outside_max_before_m * 1000:.3g} mm outside); {enc.moved_vertices} cage vertices pushed "
              f"out by up to {enc.push.max() * 1000:.3g} mm in {enc.iterations} iterations, "
              f"{100 * enc.volume_increase:+.2f} % volume")
@@ -434,13 +451,13 @@ def _summary(run: _Run, cage) -> str:
             + f"; volume {q['volume_m3']:.6g} m^3 ({100 * vol_err:+.2f} % vs surface)"
             + f"; dihedral {q['dihedral_min_deg']:.1f}..{q['dihedral_max_deg']:.1f} deg"
             + f"; render vertices {len(run.render.vertices)} embedded, {n_out} outside"
-            + (f" (enclosed by {c.margin:g} m, {100 * enc.volume_increase:+.2f} % volume)" if enc else "")
+            + (f" (enclosed by {c.margin * 1000:g} mm, {100 * enc.volume_increase:+.2f} % volume)" if enc else "")
             + (f" (max {emb.distance.max() * 1000:.3g} mm)" if n_out else "")
             + f"; tendon tets {int(cage.region.sum())}")
 
 
 def _options_report(c: TetraConfig) -> dict:
-    return {"target_tets": c.target, "max_volume_m3": c.max_volume, "cage_faces": c.cage_faces,
+    return {"target_tets": c.target, "max_volume_m3": c.max_volume_m3, "cage_faces": c.cage_faces,
             "min_dihedral_deg": c.min_dihedral, "radius_edge": c.radius_edge, "tendon_fraction": c.tendon_fraction,
             "tendon": c.tendon, "tendon_ratio": c.ratio if c.tendon == "auto" else None, "repair": c.repair,
             "enclose": c.enclose, "enclose_margin_m": c.margin if c.enclose else None}
@@ -560,7 +577,7 @@ def tetra(surface, config: TetraConfig | None = None, *, render=None, output=Non
     cfg = config if config is not None else TetraConfig()
     rep, timings = Report("tetra", cfg.units), Timings()  # the report's clock starts here
     lap = timings.lap
-    sels = (_selector(cfg.origin, "--origin"), _selector(cfg.insertion, "--insertion"))
+    sels = (_selector(cfg.origin, "--origin", cfg.scale), _selector(cfg.insertion, "--insertion", cfg.scale))
     if isinstance(surface, str):
         surface = Path(surface)
     outs, paths = _declare(surface, render, sels, output, report, preview, overwrite)
