@@ -19,13 +19,17 @@ $(STAMP): pyproject.toml
 lint: setup
 	$(BIN)/ruff check .
 
-# The fast suite (slow tests excluded by pyproject's addopts).
+# The fast suite (slow tests excluded by pyproject's addopts), in TEST_JOBS processes (pytest-xdist;
+# --dist loadfile keeps each test file, and so its module-scoped fixtures, in one process).
+# TEST_JOBS=0 runs it in this one process.
+TEST_JOBS ?= 2
+XDIST     := $(if $(filter 0,$(TEST_JOBS)),,-n $(TEST_JOBS) --dist loadfile)
 test: setup
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q $(XDIST)
 
 # Everything, slow tests included.
 test-all: setup
-	$(BIN)/python -m pytest -q -m ''
+	$(BIN)/python -m pytest -q -m '' $(XDIST)
 
 # The sample arm workflow (pipelines/arm.yaml) into build/arm/; a second run skips every step.
 demo: setup
