@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: setup lint test test-all demo demo-real bench golden sample clean
+.PHONY: setup warmup kernels lint test test-all demo demo-real bench golden sample clean
 
 setup: $(STAMP)
 
@@ -13,7 +13,20 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test]'
+	$(BIN)/muscle warmup
 	touch $(STAMP)
+
+# Compile the recorded numba kernels into numba's cache (setup does it once after installing).
+warmup: setup
+	$(BIN)/muscle warmup
+
+# Re-record which numba kernels the commands call, with which argument types (the list `muscle
+# warmup` compiles, muscle_cli/kernel_signatures.py): every process of the fast suite adds its own.
+kernels: setup
+	rm -rf build/kernels
+	MUSCLE_RECORD_KERNELS=$(CURDIR)/build/kernels $(BIN)/python -m pytest -q $(XDIST)
+	$(BIN)/python -c "import pathlib, muscle_cli.warmup as w; \
+	  print(w.merge(sorted(pathlib.Path('build/kernels').glob('part-*.py')), w.SIGNATURES_FILE), 'signatures')"
 
 # ruff with pyproject's [tool.ruff] rules (CI runs it before the tests).
 lint: setup

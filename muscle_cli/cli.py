@@ -10,6 +10,7 @@ usage after the message.
 from __future__ import annotations
 
 import importlib
+import os
 import sys
 
 import click
@@ -28,6 +29,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "run": ("muscle_cli.commands.run", "Run a validated YAML pipeline of steps."),
     "stability": ("muscle_cli.commands.stability", "The stiff/extreme stability matrix: every case labelled honestly."),
     "study": ("muscle_cli.commands.study", "Error against run time over solver settings."),
+    "warmup": ("muscle_cli.commands.warmup", "Compile the numba kernels into numba's cache ahead of the first run."),
 }
 
 
@@ -143,6 +145,10 @@ def main(argv: list[str] | None = None) -> None:
     sub = next((a for a in args if not a.startswith("-")), "")
     prog = f"muscle {sub}".strip()
     _die_with_parent()
+    if os.environ.get("MUSCLE_RECORD_KERNELS"):   # `make kernels`: the kernels this run compiles
+        from muscle_cli.warmup import record_at_exit
+
+        record_at_exit()
     old = _install_signal_handlers()
     try:
         rv = cli.main(args=args, prog_name="muscle", standalone_mode=False)

@@ -96,3 +96,11 @@ def quad_cube(tmp_path) -> Path:
     p = tmp_path / "cube.obj"
     p.write_text(QUAD_CUBE_OBJ)
     return p
+
+
+def pytest_sessionstart(session):
+    """`make kernels`: with MUSCLE_RECORD_KERNELS set, each test process (and each CLI subprocess,
+    through `muscle_cli.cli.main`) adds the numba signatures it compiled to that folder at exit."""
+    from muscle_cli.warmup import record_at_exit
+
+    record_at_exit()
