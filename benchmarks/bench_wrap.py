@@ -3,7 +3,7 @@
 Set-up (not timed): `muscle tetra sample_data/biceps.obj --target-tets 50000` in a temporary
 folder, and the sample sculpt of pipelines/demo.sh (brush at 0.0,0.022,-0.215, radius 25 mm,
 -6 mm along +y) on its render mesh. Timed: the wrap's numerics on arrays
-(`muscle_cli.geometry.wrap.wrap_cage`: rigid part, closest points and falloff, quality, fibres,
+(`muscle_cli.workflows.wrap_arrays.wrap_cage`: rigid part, closest points and falloff, quality, fibres,
 containment before/after, the new embedding), median of 5 after a warm-up; the whole command
 in-process (reading and writing the VTU and OBJs too), median of 3; and a sculpt big enough to
 need the repair (a 15 mm inward push), median of 3.
@@ -35,8 +35,8 @@ def run() -> str:
     if not SRC.is_file():
         return f"## wrap\n\nskipped: {SRC} missing (run `make sample`).\n"
     from muscle_cli.geometry.brush import brush
-    from muscle_cli.geometry.wrap import wrap_cage
     from muscle_cli.io.cage import read_cage, render_sidecar
+    from muscle_cli.workflows.wrap_arrays import wrap_cage
 
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)

@@ -6,6 +6,9 @@
 >>> placed = api.place(res.cage, "sample_data/place_biceps.json", api.PlaceConfig(steps=3),  # doctest: +SKIP
 ...                    bones=["sample_data/humerus.obj"])
 >>> placed.cage.points, placed.render_points, placed.report["max_penetration_m"]
+>>> s1 = api.read_surface("build/biceps_placed.obj", closed=False)                     # doctest: +SKIP
+>>> rest = api.wrap(placed.cage, s1, "build/biceps_sculpt.obj", api.WrapConfig(falloff=0.02))
+>>> rest.cage.points, rest.cage.fibre, rest.report["quality"]["after"]["inverted_tets"]
 
 Each step takes paths or in-memory objects (`Cage`, `ObjMesh`, `ConstraintSet`), a typed config validated when it
 is made (`InputError` naming the field), and optional output paths (None: nothing is written; what
@@ -24,6 +27,8 @@ from muscle_cli.io.meshes import read_surface
 from muscle_cli.io.obj import ObjMesh
 from muscle_cli.workflows.place import PlaceConfig, PlaceResult, place
 from muscle_cli.workflows.tetra import TetraConfig, TetraResult, tetra
+from muscle_cli.workflows.wrap import WrapConfig, WrapResult, wrap
 
-__all__ = ["tetra", "TetraConfig", "TetraResult", "place", "PlaceConfig", "PlaceResult", "Cage", "ObjMesh",
-           "ConstraintSet", "read_cage", "read_surface", "read_constraints", "InputError", "ComputeError"]
+__all__ = ["tetra", "TetraConfig", "TetraResult", "place", "PlaceConfig", "PlaceResult", "wrap", "WrapConfig",
+           "WrapResult", "Cage", "ObjMesh", "ConstraintSet", "read_cage", "read_surface", "read_constraints",
+           "InputError", "ComputeError"]

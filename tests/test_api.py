@@ -333,3 +333,145 @@ def test_place_refuses_inputs_of_the_wrong_kind(cli_cage):
         api.place(cli_cage, cs, bones=[("b", np.eye(3), np.array([[0, 1, 3]]))])
     with pytest.raises(api.InputError, match=r"^muscles\[0\]: expected a cage file path or a Cage, got dict$"):
         api.place(cli_cage, cs, muscles=[{}])
+
+
+# -- wrap -----------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def wrap_scene(cli_cage, tmp_path_factory):
+    """The sample sculpt (pipelines/arm.yaml's brush) of the 400-tet biceps' render mesh and the
+    CLI's wrap of the cage to it; returns (S2 path, the CLI's outputs folder, its stdout line)."""
+    import contextlib
+
+    from muscle_cli.cli import main
+    from muscle_cli.geometry.brush import brush
+    from muscle_cli.io.cage import render_sidecar
+    from muscle_cli.io.obj import read_obj
+
+    d = tmp_path_factory.mktemp("wrap")
+    m = read_obj(render_sidecar(cli_cage))
+    V = brush(m.vertices, m.triangles, [0.0, 0.022, -0.215], 0.025, -0.006, np.array([0.0, 1.0, 0.0]))
+    s2 = d / "s2.obj"
+    s2.write_text(m.copy_with(V).to_text())
+    out = d / "cli"
+    said = io.StringIO()
+    with pytest.raises(SystemExit) as e, contextlib.redirect_stdout(said):
+        main(["wrap", str(cli_cage), "--from", str(render_sidecar(cli_cage)), "--to", str(s2), "-o",
+              str(out / "w.vtu"), "--report", str(out / "r.json"), "-q"])
+    assert e.value.code in (0, None)
+    return s2, out, said.getvalue().strip()
+
+
+def _untimed(rep: dict) -> dict:
+    return {k: v for k, v in rep.items() if k not in ("wall_time_s", "timings_s", "inputs", "outputs")}
+
+
+def test_wrap_in_memory_matches_the_cli_bitwise_and_writes_nothing(cli_cage, wrap_scene, tmp_path, monkeypatch):
+    from muscle_cli import api
+    from muscle_cli.io.cage import render_sidecar
+
+    s2_path, out, line = wrap_scene
+    cage = api.read_cage(cli_cage)                     # everything read before the guard
+    s1 = api.read_surface(render_sidecar(cli_cage), closed=False)
+    s2 = api.read_surface(s2_path, closed=False)
+    want = api.read_cage(out / "w.vtu")
+    cwd = tmp_path / "empty"
+    cwd.mkdir()
+    monkeypatch.chdir(cwd)
+    with pytest.MonkeyPatch.context() as mp:
+        forbid_writes(mp)
+        res = api.wrap(cage, s1, s2, api.WrapConfig())
+    assert list(cwd.iterdir()) == [] and res.outputs == []
+    c = res.cage
+    for a, b in ((c.points, want.points), (c.tets, want.tets), (c.fibre, want.fibre), (c.region, want.region),
+                 (c.embed_tet, want.embed_tet), (c.embed_weights, want.embed_weights),
+                 (c.render.vertices, want.render.vertices)):
+        assert a.dtype == b.dtype and np.array_equal(a, b)
+    assert c.rest is None and res.report["nodes"]["moved"] > 0   # not vacuous: the sculpt moved nodes
+    cli_rep = json.loads((out / "r.json").read_text())
+    assert _untimed(res.report) == _untimed(cli_rep)
+    assert res.report["inputs"] == {} and res.report["outputs"] == []
+    assert line == f"{out / 'w.vtu'}: {res.summary}"
+
+
+def test_wrap_with_outputs_writes_the_cli_bytes(cli_cage, wrap_scene, tmp_path):
+    from muscle_cli import api
+    from muscle_cli.io.cage import render_sidecar
+
+    s2, out, _ = wrap_scene
+    res = api.wrap(cli_cage, render_sidecar(cli_cage), str(s2), output=tmp_path / "w.vtu", report=tmp_path / "r.json")
+    names = ["w.vtu", "w.render.obj", "r.json"]
+    assert res.outputs == [tmp_path / n for n in names]
+    for n in names[:2]:
+        assert (tmp_path / n).read_bytes() == (out / n).read_bytes(), n
+    rep, cli_rep = json.loads((tmp_path / "r.json").read_text()), json.loads((out / "r.json").read_text())
+    assert rep == res.report and list(rep) == list(cli_rep) and _untimed(rep) == _untimed(cli_rep)
+    assert rep["inputs"] == cli_rep["inputs"] and rep["outputs"] == [str(tmp_path / n) for n in names[:2]]
+    with pytest.raises(api.InputError, match="file exists; pass --overwrite"):
+        api.wrap(cli_cage, render_sidecar(cli_cage), s2, output=tmp_path / "w.vtu")
+
+
+@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf, -1.0, 61.0])
+def test_wrap_config_refuses_bad_values_naming_the_option(value):
+    from muscle_cli import api
+
+    assert float_fields(api.WrapConfig) == ["min_dihedral"]
+    with pytest.raises(api.InputError) as e:
+        api.WrapConfig(min_dihedral=value)
+    msg = str(e.value)
+    assert msg.startswith("WrapConfig.min_dihedral (--min-dihedral): ") and "\n" not in msg, msg
+    assert ("finite" in msg) if not math.isfinite(value) else ("not in the range 0<=x<=60" in msg), msg
+    if value != 61.0:
+        with pytest.raises(api.InputError, match=r"^--falloff .*: expected a positive length, 'auto' or 'none'$"):
+            api.WrapConfig(falloff=value)
+
+
+def test_wrap_config_falloff_and_repair():
+    from muscle_cli import api
+    from muscle_cli.workflows.wrap import falloff_length
+
+    for bad in ("0", "x", "", None, True, 0):
+        with pytest.raises(api.InputError, match="^--falloff "):
+            api.WrapConfig(falloff=bad)
+    assert falloff_length(" Auto ") is None and falloff_length("NONE") == math.inf
+    assert falloff_length("0.004") == 0.004 == falloff_length(0.004)
+    with pytest.raises(api.InputError, match=r"^WrapConfig.repair \(--repair/--no-repair\): 'no'"):
+        api.WrapConfig(repair="no")
+    with pytest.raises(api.InputError, match=r"^WrapConfig.units \(--units\): 'in'"):
+        api.WrapConfig(units="in")
+
+
+def test_wrap_options_are_the_config_fields():
+    """Every `muscle wrap` setting is a WrapConfig field with the same default and range."""
+    import click
+
+    from muscle_cli.commands.wrap import command
+    from muscle_cli.workflows.config import field_range
+    from muscle_cli.workflows.wrap import WrapConfig
+
+    ctx = click.Context(command)
+    opts = {p.name: p for p in command.params}
+    renamed = {"falloff_text": "falloff"}
+    not_settings = {"cage_path", "s1_path", "s2_path", "output", "overwrite", "report_path", "preview_path",
+                    "verbose", "quiet"}
+    cfg = {f.name: f for f in fields(WrapConfig)}
+    for pname, p in opts.items():
+        if pname not in not_settings:
+            assert p.get_default(ctx) == cfg[renamed.get(pname, pname)].default, pname
+    assert opts["min_dihedral"].type._describe_range() == field_range(WrapConfig, "min_dihedral").describe()
+    assert set(cfg) == {renamed.get(n, n) for n in opts} - not_settings
+
+
+def test_wrap_refuses_inputs_of_the_wrong_kind(cli_cage):
+    from muscle_cli import api
+    from muscle_cli.io.cage import render_sidecar
+
+    s1 = render_sidecar(cli_cage)
+    with pytest.raises(api.InputError, match="^cage: expected a cage file path or a Cage, got int$"):
+        api.wrap(42, s1, s1)
+    with pytest.raises(api.InputError, match="^s2: expected a surface path or an ObjMesh, got ndarray$"):
+        api.wrap(cli_cage, s1, np.zeros((3, 3)))
+    cage = api.read_cage(cli_cage)
+    cage.tets = cage.tets + len(cage.points)
+    with pytest.raises(api.InputError, match="tets must be a non-empty"):
+        api.wrap(cage, s1, s1)
+

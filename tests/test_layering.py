@@ -31,11 +31,6 @@ ALLOWED_TODAY = {
     ("muscle_cli.geometry.sdf", "muscle_cli.io.atomic"):
         "load_or_build's on-disk SDF cache writes atomically; it belongs in the workflow layer, "
         "and its callers are commands/place.py and commands/simulate.py",
-    ("muscle_cli.geometry.wrap", "muscle_cli.fem.integrate"):
-        "the wrap's cage relaxation runs the FEM solver; it moves to the workflow layer with "
-        "the API rewrite (a large move of tested numerics)",
-    ("muscle_cli.geometry.wrap", "muscle_cli.fem.materials"):
-        "the same relaxation: its element parameters",
     ("muscle_cli.io.spec", "muscle_cli.cli"):
         "pipeline specs are validated against the click commands' options; the schema should come "
         "from the workflows' configs, which the API rewrite adds",
