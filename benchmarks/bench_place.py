@@ -48,10 +48,11 @@ def scene(target: int, tmp: Path, newton: int):
     from muscle_cli.fem.integrate import ElementGroup, Solver, SolverOptions
     from muscle_cli.fem.materials import element_params, material_id
     from muscle_cli.geometry.bvh import BVH
-    from muscle_cli.geometry.sdf import default_voxel, load_or_build
+    from muscle_cli.geometry.sdf import default_voxel
     from muscle_cli.io.cage import read_cage
     from muscle_cli.io.constraints import parse_constraints
     from muscle_cli.io.meshes import read_surface
+    from muscle_cli.workflows.sdf_cache import load_or_build
 
     bic = read_cage(_cage(tmp, "biceps", target))
     bra = _cage(tmp, "brachialis", target)

@@ -28,9 +28,6 @@ ALLOWED_TODAY = {
     ("muscle_cli.geometry.selectors", "muscle_cli.io.meshes"):
         "'near' selectors read their mesh by path; passing meshes in changes the callers in "
         "commands/tetra.py and commands/place.py (the API rewrite's)",
-    ("muscle_cli.geometry.sdf", "muscle_cli.io.atomic"):
-        "load_or_build's on-disk SDF cache writes atomically; it belongs in the workflow layer, "
-        "and its callers are commands/place.py and commands/simulate.py",
     ("muscle_cli.io.spec", "muscle_cli.cli"):
         "pipeline specs are validated against the click commands' options; the schema should come "
         "from the workflows' configs, which the API rewrite adds",

@@ -9,7 +9,9 @@ from trimesh.ray.ray_triangle import RayMeshIntersector
 
 from muscle_cli.errors import InputError
 from muscle_cli.geometry.bvh import BVH
-from muscle_cli.geometry.sdf import GridSDF, default_voxel, load_or_build
+from muscle_cli.geometry.sdf import GridSDF, default_voxel
+from muscle_cli.io.sdf import read_sdf, write_sdf
+from muscle_cli.workflows.sdf_cache import load_or_build
 
 R = 0.05        # sphere radius, m
 H = 0.0025      # voxel, m
@@ -194,13 +196,13 @@ def test_default_voxel():
 def test_save_load_roundtrip(sphere, tmp_path):
     grid = sphere[3]
     p = tmp_path / "g.npz"
-    grid.save(p)
-    g2 = GridSDF.load(p)
+    write_sdf(p, grid)
+    g2 = read_sdf(p)
     assert np.array_equal(g2.values, grid.values) and np.array_equal(g2.origin, grid.origin)
     assert g2.voxel == grid.voxel and g2.info["n_winding"] == grid.info["n_winding"]
     (tmp_path / "bad.npz").write_bytes(b"not a zip")
     with pytest.raises(InputError):
-        GridSDF.load(tmp_path / "bad.npz")
+        read_sdf(tmp_path / "bad.npz")
 
 
 def test_load_or_build_cache(tmp_path, monkeypatch):

@@ -258,7 +258,8 @@ def command(cages, cage_names, constraints_path, activations, output, materials,
     if bones:
         from muscle_cli.commands.place import default_cache_dir  # one SDF cache for place and simulate
         from muscle_cli.fem.colliders import SDFCollider
-        from muscle_cli.geometry.sdf import default_voxel, load_or_build
+        from muscle_cli.geometry.sdf import default_voxel
+        from muscle_cli.workflows.sdf_cache import load_or_build
 
         cache = Path(sdf_cache) if sdf_cache else default_cache_dir()
         for b in bones:

@@ -23,16 +23,13 @@ hierarchical) and w wins where the two disagree and w is decisive (|w - 1/2| > 1
 
 Outside the grid, `value_grad` continues the field as the distance to the grid box plus the value
 at the nearest box point (clamped), with that continuation's exact gradient (outward along the
-clamped axes). `load_or_build` caches grids on disk, keyed by the mesh's content and the settings.
+clamped axes). Grids are written and read by `muscle_cli.io.sdf` and cached on disk, keyed by the
+mesh's content and the settings, by `muscle_cli.workflows.sdf_cache.load_or_build`.
 """
 
 from __future__ import annotations
 
-import hashlib
-import logging
 import math
-import struct
-from pathlib import Path
 
 import numpy as np
 from numba import njit, prange
@@ -40,7 +37,6 @@ from numba import njit, prange
 from muscle_cli.errors import InputError
 from muscle_cli.geometry.bvh import BVH
 
-FORMAT_VERSION = 1
 # Largest grid `build` accepts (float64 values: 1 GiB), and the budget `default_voxel` aims under.
 MAX_NODES = 2**27
 DEFAULT_NODE_BUDGET = 2**25
@@ -336,77 +332,3 @@ class GridSDF:
         par = (k >= VALUE_GRAD_PARALLEL_MIN) if parallel is None else bool(parallel)
         (_value_grad_parallel if par else _value_grad_serial)(P, self.origin, self.voxel, self.values, PHI, G)
         return PHI, G
-
-    # -- files ------------------------------------------------------------------------------------
-    def save(self, path) -> None:
-        """Write to ``path`` (.npz, uncompressed). Not atomic by itself (see `load_or_build`)."""
-        keys = sorted(k for k in self.info if k != "key")
-        with open(path, "wb") as fh:
-            np.savez(fh, format_version=np.int64(FORMAT_VERSION), origin=self.origin, voxel=np.float64(self.voxel),
-                     values=self.values, info_keys=np.array(keys, dtype=str),
-                     info_values=np.array([float(self.info[k]) for k in keys], dtype=np.float64),
-                     key=np.array(str(self.info.get("key", "")), dtype=str))
-
-    @classmethod
-    def load(cls, path) -> GridSDF:
-        """Read a grid written by `save`; `InputError` when the file is not one (or of another
-        format version)."""
-        try:
-            with np.load(path, allow_pickle=False) as z:
-                ver = int(z["format_version"])
-                if ver != FORMAT_VERSION:
-                    raise InputError(f"{path}: SDF format version {ver}, expected {FORMAT_VERSION}")
-                info = {str(k): float(v) for k, v in zip(z["info_keys"], z["info_values"])}
-                for k in ("n_winding", "n_sign_fixed", "n_ambiguous", "n_components"):
-                    if k in info:
-                        info[k] = int(info[k])
-                key = str(z["key"])
-                if key:
-                    info["key"] = key
-                return cls(z["origin"], float(z["voxel"]), z["values"], info)
-        except InputError:
-            raise
-        except Exception as e:
-            raise InputError(f"{path}: not a muscle_cli SDF file ({type(e).__name__}: {e})") from None
-
-
-def cache_key(V, T, voxel, padding) -> str:
-    """Hex SHA-256 of the format version, the mesh's content (V as little-endian float64, T as
-    little-endian int64, with their shapes) and the grid settings (voxel, padding as float64)."""
-    V = np.ascontiguousarray(V, dtype="<f8")
-    T = np.ascontiguousarray(T, dtype="<i8")
-    h = hashlib.sha256()
-    h.update(f"muscle_cli.GridSDF/v{FORMAT_VERSION}".encode())
-    h.update(struct.pack("<qqqq", *V.shape, *T.shape))
-    h.update(V.tobytes())
-    h.update(T.tobytes())
-    h.update(struct.pack("<dd", float(voxel), float(padding)))
-    return h.hexdigest()
-
-
-def load_or_build(V, T, voxel, padding, cache_dir) -> tuple[GridSDF, bool]:
-    """The grid SDF of ``V``, ``T`` at ``voxel``/``padding`` (m) from ``cache_dir`` if there,
-    else built and written there atomically (temporary file, then rename). Returns the grid and
-    whether it was a cache hit. An unreadable or mismatching cache file is rebuilt; a cache folder
-    that cannot be written (read-only, full) is warned about and the grid used from memory."""
-    from muscle_cli.io.atomic import atomic_write
-
-    key = cache_key(V, T, voxel, padding)
-    cache_dir = Path(cache_dir)
-    path = cache_dir / f"sdf-{key[:32]}.npz"
-    if path.is_file():
-        try:
-            g = GridSDF.load(path)
-            if g.info.get("key") == key:
-                return g, True
-        except (InputError, OSError):
-            pass
-    g = GridSDF.build(V, T, voxel, padding)
-    g.info["key"] = key
-    try:
-        cache_dir.mkdir(parents=True, exist_ok=True)
-        atomic_write(path, g.save)
-    except OSError as e:  # a cache is an optimisation: never a reason to fail the command
-        logging.getLogger("muscle_cli").warning("--sdf-cache %s: cannot write the SDF there (%s); built in memory for "
-                                                "this run", cache_dir, e.strerror or type(e).__name__)
-    return g, False

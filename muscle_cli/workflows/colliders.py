@@ -1,7 +1,7 @@
 """The colliders of a placement: bones and other muscles, all rigid while one muscle is placed.
 
-Each bone is a grid SDF of its surface (`muscle_cli.geometry.sdf`, cached on disk when a cache
-folder is given, else built in memory). Each other
+Each bone is a grid SDF of its surface (`muscle_cli.geometry.sdf`, cached on disk by
+`muscle_cli.workflows.sdf_cache` when a cache folder is given, else built in memory). Each other
 muscle is, by default, a grid SDF of its render surface too (``muscle_collider="sdf"``), or the
 exact BVH distance to it (``"bvh"``, the paper's choice).
 
@@ -52,7 +52,8 @@ def _grid(V, T, voxel, offset, cache):
     padded by 4 voxels plus twice the collision offset (m), via the disk cache (None: built in
     memory, nothing read or written); and its info."""
     from muscle_cli.fem.colliders import SDFCollider
-    from muscle_cli.geometry.sdf import GridSDF, default_voxel, load_or_build
+    from muscle_cli.geometry.sdf import GridSDF, default_voxel
+    from muscle_cli.workflows.sdf_cache import load_or_build
 
     vox = voxel if voxel else default_voxel(V)
     t0 = time.perf_counter()
