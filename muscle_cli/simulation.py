@@ -148,7 +148,10 @@ def build_scene(bodies: list[Body], bones: list[BoneBody], cs, *, units: str, of
     # fascia between muscles
     hard_mask = np.zeros(len(X), dtype=bool)
     hard_mask[hard_nodes] = True
-    ties = bind_ties(cs, {b.name: (b.node_off, b.X, boundary_faces(b.cage.tets)) for b in bodies}, hard_mask) if cs else None
+    from muscle_cli.io.meshes import MeshReader
+
+    ties = (bind_ties(cs, {b.name: (b.node_off, b.X, boundary_faces(b.cage.tets)) for b in bodies}, hard_mask,
+                      MeshReader(cs.units, mesh_cache)) if cs else None)
     couplings = np.zeros((0, 4), dtype=np.int64)
     if ties is not None and len(ties):
         couplings = ties.elements

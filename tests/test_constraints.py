@@ -136,6 +136,28 @@ def test_selectors_and_empty_selection(tmp_path):
         select_nodes(cs.constraints[1], P + 5.0, "cage.vtu", "c.json")
 
 
+def test_near_meshes_come_from_the_caller_in_the_constraints_units(tmp_path):
+    """geometry reads no file: a near selector gets its mesh from ``meshes`` (here the io reader),
+    which reads it in the constraints' units (a 1 cm-edge triangle in a cm file is 0.01 m) and
+    once for two selectors naming it; without ``meshes`` a near selector is a programming error."""
+    from muscle_cli.io.meshes import MeshReader
+
+    (tmp_path / "tri.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+    near = {"near": {"mesh": "tri.obj", "distance": 0.2}}   # cm: 2 mm
+    d = {"version": 1, "units": "cm", "constraints": [{"name": "a", "type": "hard", "select": near},
+                                                      {"name": "b", "type": "hard", "select": {"all": [near]}}]}
+    cs = read_constraints(_write(tmp_path, d))
+    # 1 mm and 3 mm above the triangle's middle, and 1 mm above where it would be in metres
+    P = np.array([[0.002, 0.002, 0.001], [0.002, 0.002, 0.003], [0.4, 0.4, 0.001]])
+    read = MeshReader(cs.units)
+    assert select_nodes(cs.constraints[0], P, "cage.vtu", "c.json", read).tolist() == [0]
+    assert select_nodes(cs.constraints[1], P, "cage.vtu", "c.json", read).tolist() == [0]
+    assert list(read.cache) == [str(tmp_path / "tri.obj")]
+    assert np.array_equal(read.cache[str(tmp_path / "tri.obj")].vertices[1], [0.01, 0.0, 0.0])
+    with pytest.raises(ValueError, match="needs meshes="):
+        selector_mask(cs.constraints[0].select, P)
+
+
 def test_near_distance_matches_trimesh():
     trimesh = pytest.importorskip("trimesh")
     s = trimesh.creation.icosphere(subdivisions=2, radius=0.05)

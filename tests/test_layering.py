@@ -23,11 +23,9 @@ ALLOWED_TODAY = {
         "bind_constraints takes the parsed ConstraintSet, whose dataclasses live in io; moving the "
         "data model out of io comes with the API's in-memory objects (issue 16)",
     ("muscle_cli.fem.constraints", "muscle_cli.io.meshes"):
-        "bind_constraints reads the sliding surfaces itself; the caller (simulate, place) should "
-        "pass them in, which changes commands/place.py, owned by the API rewrite",
-    ("muscle_cli.geometry.selectors", "muscle_cli.io.meshes"):
-        "'near' selectors read their mesh by path; passing meshes in changes the callers in "
-        "commands/tetra.py and commands/place.py (the API rewrite's)",
+        "bind_constraints makes the reader of its near meshes and sliding surfaces (io.meshes.MeshReader) "
+        "itself; the callers (simulate, place) should pass one in, which changes commands/simulate.py and "
+        "workflows/place.py, owned by the API rewrite",
     ("muscle_cli.io.spec", "muscle_cli.cli"):
         "pipeline specs are validated against the click commands' options; the schema should come "
         "from the workflows' configs, which the API rewrite adds",

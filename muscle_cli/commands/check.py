@@ -128,8 +128,9 @@ def check_json(path: Path, cage_path: str | None, units: str) -> list[str]:
             picked = ""
             if cage is not None and (c.muscle is None or c.muscle == Path(cage_path).stem):
                 from muscle_cli.geometry.selectors import select_nodes
+                from muscle_cli.io.meshes import MeshReader
 
-                idx = select_nodes(c, cage.points, Path(cage_path).name, str(path), cache, cs.units)
+                idx = select_nodes(c, cage.points, Path(cage_path).name, str(path), MeshReader(cs.units, cache))
                 picked = f" -> {len(idx)} of {cage.n_nodes} nodes"
             elif cage is not None:
                 picked = f" (for muscle {c.muscle!r}, not {Path(cage_path).stem!r})"

@@ -97,7 +97,10 @@ def bind_constraints(cs: ConstraintSet | None, points: np.ndarray, cage_name: st
     n = len(points)
     if cs is None:
         return BoundConstraints.empty(n)
+    from muscle_cli.io.meshes import MeshReader
+
     cache = {} if mesh_cache is None else mesh_cache
+    meshes = MeshReader(cs.units, cache)   # near selectors' meshes and sliding surfaces, each read once
     owner = np.full(n, -1, dtype=np.int64)
     hard, soft, slide = [], [], []
     summary = []
@@ -107,7 +110,7 @@ def bind_constraints(cs: ConstraintSet | None, points: np.ndarray, cage_name: st
                 raise InputError(f"{cs.path}: {c.where} ({c.name!r}) ties {cage_name!r} to muscle {c.to!r}, which needs both "
                                  "muscles in one solve (muscle simulate); expected no \"to\" here")
             continue
-        idx = select_nodes(c, points, cage_name, str(cs.path), cache, cs.units)
+        idx = select_nodes(c, points, cage_name, str(cs.path), meshes)
         summary.append({"name": c.name, "type": c.type, "nodes": int(len(idx)), "moving": bool(c.keys)})
         if c.type == "hard":
             clash = idx[owner[idx] >= 0]
@@ -143,14 +146,10 @@ def bind_constraints(cs: ConstraintSet | None, points: np.ndarray, cage_name: st
     surfaces: list[TriangleMesh] = []
     surf_index: dict[str, int] = {}
     ls = []
-    from muscle_cli.io.meshes import read_surface
-
     for c, idx in slide:
         key = str(c.surface)
         if key not in surf_index:
-            if key not in cache:
-                cache[key] = read_surface(c.surface, cs.units, closed=False, what="sliding surface")
-            m = cache[key]
+            m = meshes(c.surface, "sliding surface")
             surf_index[key] = len(surfaces)
             surfaces.append(TriangleMesh(m.vertices, m.triangles))
         ls.append(np.full(int((~is_hard[idx]).sum()), surf_index[key], dtype=np.int64))

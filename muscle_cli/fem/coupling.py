@@ -80,19 +80,19 @@ def closest_facing(tm, P):
     return q, tri
 
 
-def bind_ties(cs, bodies: dict, hard: np.ndarray) -> Ties:
+def bind_ties(cs, bodies: dict, hard: np.ndarray, meshes=None) -> Ties:
     """Bind the ``"to"`` constraints of ``cs`` (a `ConstraintSet`).
 
     bodies : name -> (offset int, points (n_b,3) m at t = 0, boundary faces (f,3) int64 local);
     hard : (n,) bool over combined nodes (hard nodes are not tied: they follow their
-    manipulator). `InputError` naming the constraint for an unknown muscle or an empty pick.
+    manipulator); meshes : the meshes of ``near`` selectors (`muscle_cli.geometry.selectors.selector_mask`).
+    `InputError` naming the constraint for an unknown muscle or an empty pick.
     """
     from muscle_cli.geometry.closest import TriangleMesh
     from muscle_cli.geometry.selectors import select_nodes, triangle_barycentric
 
     nodes, tris, barys, rests, ks, modes, summary = [], [], [], [], [], [], []
     surf_cache: dict = {}
-    mesh_cache: dict = {}
     for c in cs.constraints:
         if c.to is None:
             continue
@@ -104,7 +104,7 @@ def bind_ties(cs, bodies: dict, hard: np.ndarray) -> Ties:
             if mname not in bodies:
                 continue  # a constraint for a muscle that is not in this solve
             off, P, _ = bodies[mname]
-            idx = select_nodes(c, P, mname, str(cs.path), mesh_cache, cs.units)
+            idx = select_nodes(c, P, mname, str(cs.path), meshes)
             idx = idx[~hard[off + idx]]
             if c.to not in surf_cache:
                 o2, P2, F2 = bodies[c.to]

@@ -97,10 +97,11 @@ def within_distance(P: np.ndarray, V: np.ndarray, T: np.ndarray, distance: float
     return hit
 
 
-def selector_mask(sel, points: np.ndarray, mesh_cache: dict | None = None, units: str = "m") -> np.ndarray:
-    """(n,) bool: the nodes of ``points`` (n,3) m that selector ``sel`` picks."""
-    from muscle_cli.io.meshes import read_surface
-
+def selector_mask(sel, points: np.ndarray, meshes=None) -> np.ndarray:
+    """(n,) bool: the nodes of ``points`` (n,3) m that selector ``sel`` picks. ``meshes``: the
+    function ``meshes(path, what) -> mesh`` (``mesh.vertices`` (k,3) float64 m, ``mesh.triangles``
+    (t,3) int64) that gives a ``near`` selector its mesh, e.g. `muscle_cli.io.meshes.MeshReader`
+    (geometry reads no files); None when no selector is ``near``."""
     n = len(points)
     if sel.kind == "box":
         return np.all((points >= sel.lo) & (points <= sel.hi), axis=1)
@@ -117,21 +118,18 @@ def selector_mask(sel, points: np.ndarray, mesh_cache: dict | None = None, units
         m[sel.nodes] = True
         return m
     if sel.kind == "near":
-        cache = {} if mesh_cache is None else mesh_cache
-        key = str(sel.mesh)
-        if key not in cache:
-            cache[key] = read_surface(sel.mesh, units, closed=False, what="near mesh")
-        mesh = cache[key]
+        if meshes is None:
+            raise ValueError(f"{sel.source}: {sel.where}: a near selector needs meshes= to give it its mesh")
+        mesh = meshes(sel.mesh, "near mesh")
         return within_distance(points, mesh.vertices, mesh.triangles, sel.distance)
-    masks = [selector_mask(c, points, mesh_cache, units) for c in sel.children]
+    masks = [selector_mask(c, points, meshes) for c in sel.children]
     return np.logical_and.reduce(masks) if sel.kind == "all" else np.logical_or.reduce(masks)
 
 
-def select_nodes(constraint, points: np.ndarray, cage_name: str, source: str, mesh_cache: dict | None = None,
-                 units: str = "m") -> np.ndarray:
-    """(k,) int64 sorted node indices picked by ``constraint.select``; `InputError` naming the
-    constraint when it picks none."""
-    idx = np.flatnonzero(selector_mask(constraint.select, points, mesh_cache, units))
+def select_nodes(constraint, points: np.ndarray, cage_name: str, source: str, meshes=None) -> np.ndarray:
+    """(k,) int64 sorted node indices picked by ``constraint.select`` (``meshes``: see
+    `selector_mask`); `InputError` naming the constraint when it picks none."""
+    idx = np.flatnonzero(selector_mask(constraint.select, points, meshes))
     if len(idx) == 0:
         lo, hi = points.min(axis=0), points.max(axis=0)
         raise InputError(

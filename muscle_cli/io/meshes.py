@@ -127,6 +127,22 @@ def read_cage_file(path: str | Path, units: str | None = None, units_from: str |
     return read_cage(path, units, units_from=units_from)
 
 
+class MeshReader:
+    """The meshes a constraints file names (``near`` selectors' meshes, sliding surfaces), read
+    as open surfaces in ``units`` once each: ``reader(path, what)`` is the `ObjMesh` of ``path``
+    (``what`` it is, for messages). ``cache``: path text -> ObjMesh, shared between readers."""
+
+    def __init__(self, units: str | None = "m", cache: dict | None = None):
+        self.units = units
+        self.cache = {} if cache is None else cache
+
+    def __call__(self, path: str | Path, what: str = "mesh") -> ObjMesh:
+        key = str(path)
+        if key not in self.cache:
+            self.cache[key] = read_surface(path, self.units, closed=False, what=what)
+        return self.cache[key]
+
+
 def check_same_mesh(s1, s2, path1, path2, hint: str = "") -> None:
     """`InputError` unless ObjMeshes ``s1`` (from ``path1``) and ``s2`` (from ``path2``) are two
     states of one mesh: the same vertex count and the same faces. ``hint`` is added to the

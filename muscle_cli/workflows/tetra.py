@@ -385,10 +385,11 @@ def _end_nodes(X: np.ndarray, T: np.ndarray, sels: tuple, units: str):
     if sel_o is None:
         return default_ends(X, np.unique(boundary_faces(T)))
     from muscle_cli.geometry.selectors import selector_mask
+    from muscle_cli.io.meshes import MeshReader
 
-    cache: dict = {}
-    o_idx = np.flatnonzero(selector_mask(sel_o, X, cache, units))
-    i_idx = np.flatnonzero(selector_mask(sel_i, X, cache, units))
+    meshes = MeshReader(units)
+    o_idx = np.flatnonzero(selector_mask(sel_o, X, meshes))
+    i_idx = np.flatnonzero(selector_mask(sel_i, X, meshes))
     for name, idx, txt in (("--origin", o_idx, txt_o), ("--insertion", i_idx, txt_i)):
         if len(idx) == 0:
             lo, hi = X.min(axis=0), X.max(axis=0)
