@@ -25,10 +25,13 @@ from muscle_cli.io.cage import Cage, read_cage
 from muscle_cli.io.constraints import ConstraintSet, read_constraints
 from muscle_cli.io.meshes import read_surface
 from muscle_cli.io.obj import ObjMesh
+from muscle_cli.workflows.check import CheckConfig, CheckResult, check
 from muscle_cli.workflows.place import PlaceConfig, PlaceResult, place
+from muscle_cli.workflows.sculpt import BrushConfig, SculptResolveConfig, SculptResult, brush, sculpt_resolve
 from muscle_cli.workflows.tetra import TetraConfig, TetraResult, tetra
 from muscle_cli.workflows.wrap import WrapConfig, WrapResult, wrap
 
 __all__ = ["tetra", "TetraConfig", "TetraResult", "place", "PlaceConfig", "PlaceResult", "wrap", "WrapConfig",
-           "WrapResult", "Cage", "ObjMesh", "ConstraintSet", "read_cage", "read_surface", "read_constraints",
+           "WrapResult", "brush", "BrushConfig", "sculpt_resolve", "SculptResolveConfig", "SculptResult", "check",
+           "CheckConfig", "CheckResult", "Cage", "ObjMesh", "ConstraintSet", "read_cage", "read_surface", "read_constraints",
            "InputError", "ComputeError"]

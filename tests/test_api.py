@@ -475,3 +475,93 @@ def test_wrap_refuses_inputs_of_the_wrong_kind(cli_cage):
     with pytest.raises(api.InputError, match="tets must be a non-empty"):
         api.wrap(cage, s1, s1)
 
+
+# -- check, brush, sculpt-resolve -----------------------------------------------------------------
+def _cli_stdout(capsys, *args) -> str:
+    from muscle_cli.cli import main
+
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as e:
+        main([str(a) for a in args])
+    assert e.value.code in (0, None)
+    return capsys.readouterr().out
+
+
+def test_check_is_the_cli_summary_for_paths_and_objects(cli_cage, capsys):
+    from muscle_cli import api
+
+    files = [SAMPLE / "biceps.obj", SAMPLE / "place_biceps.json", cli_cage]
+    out = _cli_stdout(capsys, "check", "--cage", cli_cage, *files)
+    res = api.check(files, cage=cli_cage)
+    assert res.text + "\n" == out
+    assert [f.kind for f in res.files] == ["surface", "constraints", "cage"]
+    assert " -> " in res.files[1].lines[-1] and "nodes" in res.files[1].lines[-1]   # the selectors ran on the cage
+    # the same objects read first: the same lines, line for line
+    objs = [api.read_surface(SAMPLE / "biceps.obj"), api.read_constraints(SAMPLE / "place_biceps.json"),
+            api.read_cage(cli_cage)]
+    seen = []
+    again = api.check(objs, cage=api.read_cage(cli_cage), each=seen.append)
+    assert again.text == res.text and seen == again.files
+    with pytest.raises(api.InputError, match="no such file"):
+        api.check([SAMPLE / "biceps.obj", SAMPLE / "missing.obj"], each=seen.append)
+    assert len(seen) == 4   # the valid file before the missing one was reported
+    with pytest.raises(api.InputError, match=r"CheckConfig.units \(--units\): 'in'"):
+        api.CheckConfig(units="in")
+
+
+def test_brush_in_memory_and_to_a_file_are_the_cli_bytes(capsys, tmp_path, monkeypatch):
+    from muscle_cli import api
+
+    args = ["--center", "0.0,0.06,-0.17", "--radius", "0.03", "--amount", "-0.004", "--direction", "0,1,0"]
+    out = _cli_stdout(capsys, "brush", SAMPLE / "biceps.obj", "-o", tmp_path / "cli.obj", *args)
+    surface = api.read_surface(SAMPLE / "biceps.obj")
+    cfg = api.BrushConfig(center="0.0,0.06,-0.17", radius=0.03, amount=-0.004, direction="0,1,0")
+    with pytest.MonkeyPatch.context() as mp:
+        forbid_writes(mp)
+        res = api.brush(surface, cfg)
+    assert res.outputs == [] and res.report["moved_vertices"] > 0
+    assert res.surface.to_text("m").encode() == (tmp_path / "cli.obj").read_bytes()
+    assert out == f"{tmp_path / 'cli.obj'}: {res.summary}\n"
+    cfg = api.BrushConfig(center=[0.0, 0.06, -0.17], radius=0.03, amount=-0.004, direction=[0.0, 1.0, 0.0])
+    res = api.brush(SAMPLE / "biceps.obj", cfg, output=tmp_path / "api.obj")
+    assert res.outputs == [tmp_path / "api.obj"]
+    assert (tmp_path / "api.obj").read_bytes() == (tmp_path / "cli.obj").read_bytes()
+    # along the normals (the default) is another sculpt: the direction is not dropped
+    normal = api.brush(SAMPLE / "biceps.obj", api.BrushConfig(center=[0.0, 0.06, -0.17], radius=0.03, amount=-0.004))
+    assert not np.array_equal(normal.surface.vertices, res.surface.vertices)
+    for bad, msg in (({"center": "1,2"}, r"^--center 1,2: expected three comma-separated numbers X,Y,Z$"),
+                     ({"direction": [0, 0, 0]}, r"^--direction \[0, 0, 0\]: expected a non-zero vector$"),
+                     ({"radius": math.nan}, r"^BrushConfig.radius \(--radius\): nan is not a finite number"),
+                     ({"amount": math.inf}, r"^BrushConfig.amount \(--amount\): inf is not a finite number"),
+                     ({"falloff": "cubic"}, r"^BrushConfig.falloff \(--falloff\): 'cubic'")):
+        with pytest.raises(api.InputError, match=msg):
+            api.BrushConfig(**{"center": "0,0,0", "radius": 0.03, "amount": 0.001, **bad})
+
+
+def test_sculpt_resolve_in_memory_is_the_cli_bytes(capsys, tmp_path):
+    from muscle_cli import api
+
+    # a 2 cm push of the biceps' belly back towards the brachialis and the humerus: some vertices stop
+    s2 = tmp_path / "s2.obj"
+    _cli_stdout(capsys, "brush", SAMPLE / "biceps.obj", "-o", s2, "--center", "0.0,0.022,-0.215", "--radius", "0.03",
+                "--amount", "-0.02", "--direction", "0,1,0")
+    out = _cli_stdout(capsys, "sculpt-resolve", SAMPLE / "biceps.obj", s2, "-o", tmp_path / "cli.obj",
+                      "--collider", SAMPLE / "humerus.obj", "--collider", SAMPLE / "brachialis.obj", "--offset", "0.001",
+                      "--report", tmp_path / "cli.json")
+    before, after = api.read_surface(SAMPLE / "biceps.obj"), api.read_surface(s2)
+    colliders = [api.read_surface(SAMPLE / "humerus.obj"), api.read_surface(SAMPLE / "brachialis.obj")]
+    with pytest.MonkeyPatch.context() as mp:
+        forbid_writes(mp)
+        res = api.sculpt_resolve(before, after, colliders, api.SculptResolveConfig(offset=0.001))
+    assert res.outputs == [] and res.surface.to_text("m").encode() == (tmp_path / "cli.obj").read_bytes()
+    cli_rep = json.loads((tmp_path / "cli.json").read_text())
+    for k in ("moved", "stopped", "max_stop_distance_m", "offset_m", "started_inside", "components"):
+        assert res.report[k] == cli_rep[k], k
+    assert cli_rep["stopped"] > 0   # not vacuous: a collider stopped part of the push
+    assert res.report["colliders_considered"] == [str(SAMPLE / n) for n in ("humerus.obj", "brachialis.obj")
+                                                  if str(SAMPLE / n) in cli_rep["colliders_considered"]]
+    assert out == f"{tmp_path / 'cli.obj'}: {res.summary}\n"
+    with pytest.raises(api.InputError, match=r"^colliders\[0\]: expected a surface path or an ObjMesh, got int$"):
+        api.sculpt_resolve(before, after, [3])
+    with pytest.raises(api.InputError, match=r"SculptResolveConfig.offset \(--offset\): -1.0 is not in the range x>=0"):
+        api.SculptResolveConfig(offset=-1.0)
