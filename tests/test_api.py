@@ -63,6 +63,17 @@ def test_readme_example_runs_and_matches_the_cli_bitwise(cli_cage, tmp_path, mon
     for mine, cli in (("biceps_placed.vtu", "p.vtu"), ("biceps_placed.render.obj", "p.render.obj"),
                       ("biceps_placed.obj", "p.obj")):
         assert (tmp_path / "build" / mine).read_bytes() == (ref / cli).read_bytes(), mine
+    # and its sculpt and wrap (the in-memory placed cage and sculpt against the command's files)
+    assert 'amount=-0.006, direction="0,1,0"' in code
+    for argv in (["brush", str(ref / "p.obj"), "-o", str(ref / "s.obj"), "--center", "0.0,0.022,-0.215", "--radius",
+                  "0.025", "--amount", "-0.006", "--direction", "0,1,0", "-q"],
+                 ["wrap", str(ref / "p.vtu"), "--from", str(ref / "p.obj"), "--to", str(ref / "s.obj"), "-o",
+                  str(ref / "rest.vtu"), "-q"]):
+        with pytest.raises(SystemExit) as e:
+            main(argv)
+        assert e.value.code in (0, None), argv
+    for mine, cli in (("biceps_rest.vtu", "rest.vtu"), ("biceps_rest.render.obj", "rest.render.obj")):
+        assert (tmp_path / "build" / mine).read_bytes() == (ref / cli).read_bytes(), mine
 
 
 def _in_ctypes_probe() -> bool:
