@@ -576,3 +576,48 @@ def test_sculpt_resolve_in_memory_is_the_cli_bytes(capsys, tmp_path):
         api.sculpt_resolve(before, after, [3])
     with pytest.raises(api.InputError, match=r"SculptResolveConfig.offset \(--offset\): -1.0 is not in the range x>=0"):
         api.SculptResolveConfig(offset=-1.0)
+
+
+@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf, -1.0])
+def test_sculpt_configs_refuse_bad_floats_naming_the_option(value):
+    from muscle_cli import api
+
+    need = {"BrushConfig": {"center": "0,0,0", "radius": 0.01, "amount": 0.001}, "SculptResolveConfig": {}}
+    for cls, floats in ((api.BrushConfig, {"radius", "amount"}), (api.SculptResolveConfig, {"offset", "epsilon"})):
+        assert set(float_fields(cls)) == floats
+        for name in floats:
+            if name == "amount" and value == -1.0:
+                assert api.BrushConfig(**{**need["BrushConfig"], "amount": value}).amount == -1.0  # pushes in
+                continue
+            with pytest.raises(api.InputError) as e:
+                cls(**{**need[cls.__name__], name: value})
+            msg = str(e.value)
+            assert msg.startswith(f"{cls.__name__}.{name} (--{name}): ") and "\n" not in msg, msg
+
+
+@pytest.mark.parametrize("module, cls, renamed", [("brush", "BrushConfig", {}),
+                                                  ("sculpt_resolve", "SculptResolveConfig", {}),
+                                                  ("check", "CheckConfig", {})])
+def test_sculpt_and_check_options_are_the_config_fields(module, cls, renamed):
+    """Every setting of the command is a field of its config with the same default and range."""
+    import importlib
+
+    import click
+
+    from muscle_cli import api
+    from muscle_cli.workflows.config import field_range
+
+    command = importlib.import_module(f"muscle_cli.commands.{module}").command
+    config = getattr(api, cls)
+    ctx = click.Context(command)
+    not_settings = {"input_path", "output", "overwrite", "report_path", "verbose", "quiet", "before", "after",
+                    "colliders", "files", "cage_path"}
+    opts = {p.name: p for p in command.params if p.name not in not_settings}
+    cfg = {f.name: f for f in fields(config)}
+    assert set(cfg) == {renamed.get(n, n) for n in opts}
+    for name, p in opts.items():
+        f = cfg[renamed.get(name, name)]
+        if not p.required:
+            assert p.get_default(ctx) == f.default, name
+        if "range" in f.metadata:
+            assert p.type._describe_range() == field_range(config, f.name).describe(), name
