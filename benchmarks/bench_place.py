@@ -41,7 +41,6 @@ def _cage(tmp: Path, name: str, target: int) -> Path:
 
 
 def scene(target: int, tmp: Path, newton: int):
-    from muscle_cli.commands.place import other_surface
     from muscle_cli.fem.colliders import SDFCollider, SurfaceCollider
     from muscle_cli.fem.constraints import bind_constraints
     from muscle_cli.fem.contact import ContactTerm
@@ -52,6 +51,7 @@ def scene(target: int, tmp: Path, newton: int):
     from muscle_cli.io.cage import read_cage
     from muscle_cli.io.constraints import parse_constraints
     from muscle_cli.io.meshes import read_surface
+    from muscle_cli.workflows.place import other_surface
     from muscle_cli.workflows.sdf_cache import load_or_build
 
     bic = read_cage(_cage(tmp, "biceps", target))
