@@ -63,6 +63,17 @@ def test_readme_example_runs_and_matches_the_cli_bitwise(cli_cage, tmp_path, mon
     for mine, cli in (("biceps_placed.vtu", "p.vtu"), ("biceps_placed.render.obj", "p.render.obj"),
                       ("biceps_placed.obj", "p.obj")):
         assert (tmp_path / "build" / mine).read_bytes() == (ref / cli).read_bytes(), mine
+    # and its sculpt and wrap (the in-memory placed cage and sculpt against the command's files)
+    assert 'amount=-0.006, direction="0,1,0"' in code
+    for argv in (["brush", str(ref / "p.obj"), "-o", str(ref / "s.obj"), "--center", "0.0,0.022,-0.215", "--radius",
+                  "0.025", "--amount", "-0.006", "--direction", "0,1,0", "-q"],
+                 ["wrap", str(ref / "p.vtu"), "--from", str(ref / "p.obj"), "--to", str(ref / "s.obj"), "-o",
+                  str(ref / "rest.vtu"), "-q"]):
+        with pytest.raises(SystemExit) as e:
+            main(argv)
+        assert e.value.code in (0, None), argv
+    for mine, cli in (("biceps_rest.vtu", "rest.vtu"), ("biceps_rest.render.obj", "rest.render.obj")):
+        assert (tmp_path / "build" / mine).read_bytes() == (ref / cli).read_bytes(), mine
 
 
 def _in_ctypes_probe() -> bool:
@@ -333,3 +344,280 @@ def test_place_refuses_inputs_of_the_wrong_kind(cli_cage):
         api.place(cli_cage, cs, bones=[("b", np.eye(3), np.array([[0, 1, 3]]))])
     with pytest.raises(api.InputError, match=r"^muscles\[0\]: expected a cage file path or a Cage, got dict$"):
         api.place(cli_cage, cs, muscles=[{}])
+
+
+# -- wrap -----------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def wrap_scene(cli_cage, tmp_path_factory):
+    """The sample sculpt (pipelines/arm.yaml's brush) of the 400-tet biceps' render mesh and the
+    CLI's wrap of the cage to it; returns (S2 path, the CLI's outputs folder, its stdout line)."""
+    import contextlib
+
+    from muscle_cli.cli import main
+    from muscle_cli.geometry.brush import brush
+    from muscle_cli.io.cage import render_sidecar
+    from muscle_cli.io.obj import read_obj
+
+    d = tmp_path_factory.mktemp("wrap")
+    m = read_obj(render_sidecar(cli_cage))
+    V = brush(m.vertices, m.triangles, [0.0, 0.022, -0.215], 0.025, -0.006, np.array([0.0, 1.0, 0.0]))
+    s2 = d / "s2.obj"
+    s2.write_text(m.copy_with(V).to_text())
+    out = d / "cli"
+    said = io.StringIO()
+    with pytest.raises(SystemExit) as e, contextlib.redirect_stdout(said):
+        main(["wrap", str(cli_cage), "--from", str(render_sidecar(cli_cage)), "--to", str(s2), "-o",
+              str(out / "w.vtu"), "--report", str(out / "r.json"), "-q"])
+    assert e.value.code in (0, None)
+    return s2, out, said.getvalue().strip()
+
+
+def _untimed(rep: dict) -> dict:
+    return {k: v for k, v in rep.items() if k not in ("wall_time_s", "timings_s", "inputs", "outputs")}
+
+
+def test_wrap_in_memory_matches_the_cli_bitwise_and_writes_nothing(cli_cage, wrap_scene, tmp_path, monkeypatch):
+    from muscle_cli import api
+    from muscle_cli.io.cage import render_sidecar
+
+    s2_path, out, line = wrap_scene
+    cage = api.read_cage(cli_cage)                     # everything read before the guard
+    s1 = api.read_surface(render_sidecar(cli_cage), closed=False)
+    s2 = api.read_surface(s2_path, closed=False)
+    want = api.read_cage(out / "w.vtu")
+    cwd = tmp_path / "empty"
+    cwd.mkdir()
+    monkeypatch.chdir(cwd)
+    with pytest.MonkeyPatch.context() as mp:
+        forbid_writes(mp)
+        res = api.wrap(cage, s1, s2, api.WrapConfig())
+    assert list(cwd.iterdir()) == [] and res.outputs == []
+    c = res.cage
+    for a, b in ((c.points, want.points), (c.tets, want.tets), (c.fibre, want.fibre), (c.region, want.region),
+                 (c.embed_tet, want.embed_tet), (c.embed_weights, want.embed_weights),
+                 (c.render.vertices, want.render.vertices)):
+        assert a.dtype == b.dtype and np.array_equal(a, b)
+    assert c.rest is None and res.report["nodes"]["moved"] > 0   # not vacuous: the sculpt moved nodes
+    cli_rep = json.loads((out / "r.json").read_text())
+    assert _untimed(res.report) == _untimed(cli_rep)
+    assert res.report["inputs"] == {} and res.report["outputs"] == []
+    assert line == f"{out / 'w.vtu'}: {res.summary}"
+
+
+def test_wrap_with_outputs_writes_the_cli_bytes(cli_cage, wrap_scene, tmp_path):
+    from muscle_cli import api
+    from muscle_cli.io.cage import render_sidecar
+
+    s2, out, _ = wrap_scene
+    res = api.wrap(cli_cage, render_sidecar(cli_cage), str(s2), output=tmp_path / "w.vtu", report=tmp_path / "r.json")
+    names = ["w.vtu", "w.render.obj", "r.json"]
+    assert res.outputs == [tmp_path / n for n in names]
+    for n in names[:2]:
+        assert (tmp_path / n).read_bytes() == (out / n).read_bytes(), n
+    rep, cli_rep = json.loads((tmp_path / "r.json").read_text()), json.loads((out / "r.json").read_text())
+    assert rep == res.report and list(rep) == list(cli_rep) and _untimed(rep) == _untimed(cli_rep)
+    assert rep["inputs"] == cli_rep["inputs"] and rep["outputs"] == [str(tmp_path / n) for n in names[:2]]
+    with pytest.raises(api.InputError, match="file exists; pass --overwrite"):
+        api.wrap(cli_cage, render_sidecar(cli_cage), s2, output=tmp_path / "w.vtu")
+
+
+@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf, -1.0, 61.0])
+def test_wrap_config_refuses_bad_values_naming_the_option(value):
+    from muscle_cli import api
+
+    assert float_fields(api.WrapConfig) == ["min_dihedral"]
+    with pytest.raises(api.InputError) as e:
+        api.WrapConfig(min_dihedral=value)
+    msg = str(e.value)
+    assert msg.startswith("WrapConfig.min_dihedral (--min-dihedral): ") and "\n" not in msg, msg
+    assert ("finite" in msg) if not math.isfinite(value) else ("not in the range 0<=x<=60" in msg), msg
+    if value != 61.0:
+        with pytest.raises(api.InputError, match=r"^--falloff .*: expected a positive length, 'auto' or 'none'$"):
+            api.WrapConfig(falloff=value)
+
+
+def test_wrap_config_falloff_and_repair():
+    from muscle_cli import api
+    from muscle_cli.workflows.wrap import falloff_length
+
+    for bad in ("0", "x", "", None, True, 0):
+        with pytest.raises(api.InputError, match="^--falloff "):
+            api.WrapConfig(falloff=bad)
+    assert falloff_length(" Auto ") is None and falloff_length("NONE") == math.inf
+    assert falloff_length("0.004") == 0.004 == falloff_length(0.004)
+    with pytest.raises(api.InputError, match=r"^WrapConfig.repair \(--repair/--no-repair\): 'no'"):
+        api.WrapConfig(repair="no")
+    with pytest.raises(api.InputError, match=r"^WrapConfig.units \(--units\): 'in'"):
+        api.WrapConfig(units="in")
+
+
+def test_wrap_options_are_the_config_fields():
+    """Every `muscle wrap` setting is a WrapConfig field with the same default and range."""
+    import click
+
+    from muscle_cli.commands.wrap import command
+    from muscle_cli.workflows.config import field_range
+    from muscle_cli.workflows.wrap import WrapConfig
+
+    ctx = click.Context(command)
+    opts = {p.name: p for p in command.params}
+    renamed = {"falloff_text": "falloff"}
+    not_settings = {"cage_path", "s1_path", "s2_path", "output", "overwrite", "report_path", "preview_path",
+                    "verbose", "quiet"}
+    cfg = {f.name: f for f in fields(WrapConfig)}
+    for pname, p in opts.items():
+        if pname not in not_settings:
+            assert p.get_default(ctx) == cfg[renamed.get(pname, pname)].default, pname
+    assert opts["min_dihedral"].type._describe_range() == field_range(WrapConfig, "min_dihedral").describe()
+    assert set(cfg) == {renamed.get(n, n) for n in opts} - not_settings
+
+
+def test_wrap_refuses_inputs_of_the_wrong_kind(cli_cage):
+    from muscle_cli import api
+    from muscle_cli.io.cage import render_sidecar
+
+    s1 = render_sidecar(cli_cage)
+    with pytest.raises(api.InputError, match="^cage: expected a cage file path or a Cage, got int$"):
+        api.wrap(42, s1, s1)
+    with pytest.raises(api.InputError, match="^s2: expected a surface path or an ObjMesh, got ndarray$"):
+        api.wrap(cli_cage, s1, np.zeros((3, 3)))
+    cage = api.read_cage(cli_cage)
+    cage.tets = cage.tets + len(cage.points)
+    with pytest.raises(api.InputError, match="tets must be a non-empty"):
+        api.wrap(cage, s1, s1)
+
+
+# -- check, brush, sculpt-resolve -----------------------------------------------------------------
+def _cli_stdout(capsys, *args) -> str:
+    from muscle_cli.cli import main
+
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as e:
+        main([str(a) for a in args])
+    assert e.value.code in (0, None)
+    return capsys.readouterr().out
+
+
+def test_check_is_the_cli_summary_for_paths_and_objects(cli_cage, capsys):
+    from muscle_cli import api
+
+    files = [SAMPLE / "biceps.obj", SAMPLE / "place_biceps.json", cli_cage]
+    out = _cli_stdout(capsys, "check", "--cage", cli_cage, *files)
+    res = api.check(files, cage=cli_cage)
+    assert res.text + "\n" == out
+    assert [f.kind for f in res.files] == ["surface", "constraints", "cage"]
+    assert " -> " in res.files[1].lines[-1] and "nodes" in res.files[1].lines[-1]   # the selectors ran on the cage
+    # the same objects read first: the same lines, line for line
+    objs = [api.read_surface(SAMPLE / "biceps.obj"), api.read_constraints(SAMPLE / "place_biceps.json"),
+            api.read_cage(cli_cage)]
+    seen = []
+    again = api.check(objs, cage=api.read_cage(cli_cage), each=seen.append)
+    assert again.text == res.text and seen == again.files
+    with pytest.raises(api.InputError, match="no such file"):
+        api.check([SAMPLE / "biceps.obj", SAMPLE / "missing.obj"], each=seen.append)
+    assert len(seen) == 4   # the valid file before the missing one was reported
+    with pytest.raises(api.InputError, match=r"CheckConfig.units \(--units\): 'in'"):
+        api.CheckConfig(units="in")
+
+
+def test_brush_in_memory_and_to_a_file_are_the_cli_bytes(capsys, tmp_path, monkeypatch):
+    from muscle_cli import api
+
+    args = ["--center", "0.0,0.06,-0.17", "--radius", "0.03", "--amount", "-0.004", "--direction", "0,1,0"]
+    out = _cli_stdout(capsys, "brush", SAMPLE / "biceps.obj", "-o", tmp_path / "cli.obj", *args)
+    surface = api.read_surface(SAMPLE / "biceps.obj")
+    cfg = api.BrushConfig(center="0.0,0.06,-0.17", radius=0.03, amount=-0.004, direction="0,1,0")
+    with pytest.MonkeyPatch.context() as mp:
+        forbid_writes(mp)
+        res = api.brush(surface, cfg)
+    assert res.outputs == [] and res.report["moved_vertices"] > 0
+    assert res.surface.to_text("m").encode() == (tmp_path / "cli.obj").read_bytes()
+    assert out == f"{tmp_path / 'cli.obj'}: {res.summary}\n"
+    cfg = api.BrushConfig(center=[0.0, 0.06, -0.17], radius=0.03, amount=-0.004, direction=[0.0, 1.0, 0.0])
+    res = api.brush(SAMPLE / "biceps.obj", cfg, output=tmp_path / "api.obj")
+    assert res.outputs == [tmp_path / "api.obj"]
+    assert (tmp_path / "api.obj").read_bytes() == (tmp_path / "cli.obj").read_bytes()
+    # along the normals (the default) is another sculpt: the direction is not dropped
+    normal = api.brush(SAMPLE / "biceps.obj", api.BrushConfig(center=[0.0, 0.06, -0.17], radius=0.03, amount=-0.004))
+    assert not np.array_equal(normal.surface.vertices, res.surface.vertices)
+    for bad, msg in (({"center": "1,2"}, r"^--center 1,2: expected three comma-separated numbers X,Y,Z$"),
+                     ({"direction": [0, 0, 0]}, r"^--direction \[0, 0, 0\]: expected a non-zero vector$"),
+                     ({"radius": math.nan}, r"^BrushConfig.radius \(--radius\): nan is not a finite number"),
+                     ({"amount": math.inf}, r"^BrushConfig.amount \(--amount\): inf is not a finite number"),
+                     ({"falloff": "cubic"}, r"^BrushConfig.falloff \(--falloff\): 'cubic'")):
+        with pytest.raises(api.InputError, match=msg):
+            api.BrushConfig(**{"center": "0,0,0", "radius": 0.03, "amount": 0.001, **bad})
+
+
+def test_sculpt_resolve_in_memory_is_the_cli_bytes(capsys, tmp_path):
+    from muscle_cli import api
+
+    # a 2 cm push of the biceps' belly back towards the brachialis and the humerus: some vertices stop
+    s2 = tmp_path / "s2.obj"
+    _cli_stdout(capsys, "brush", SAMPLE / "biceps.obj", "-o", s2, "--center", "0.0,0.022,-0.215", "--radius", "0.03",
+                "--amount", "-0.02", "--direction", "0,1,0")
+    out = _cli_stdout(capsys, "sculpt-resolve", SAMPLE / "biceps.obj", s2, "-o", tmp_path / "cli.obj",
+                      "--collider", SAMPLE / "humerus.obj", "--collider", SAMPLE / "brachialis.obj", "--offset", "0.001",
+                      "--report", tmp_path / "cli.json")
+    before, after = api.read_surface(SAMPLE / "biceps.obj"), api.read_surface(s2)
+    colliders = [api.read_surface(SAMPLE / "humerus.obj"), api.read_surface(SAMPLE / "brachialis.obj")]
+    with pytest.MonkeyPatch.context() as mp:
+        forbid_writes(mp)
+        res = api.sculpt_resolve(before, after, colliders, api.SculptResolveConfig(offset=0.001))
+    assert res.outputs == [] and res.surface.to_text("m").encode() == (tmp_path / "cli.obj").read_bytes()
+    cli_rep = json.loads((tmp_path / "cli.json").read_text())
+    for k in ("moved", "stopped", "max_stop_distance_m", "offset_m", "started_inside", "components"):
+        assert res.report[k] == cli_rep[k], k
+    assert cli_rep["stopped"] > 0   # not vacuous: a collider stopped part of the push
+    assert res.report["colliders_considered"] == [str(SAMPLE / n) for n in ("humerus.obj", "brachialis.obj")
+                                                  if str(SAMPLE / n) in cli_rep["colliders_considered"]]
+    assert out == f"{tmp_path / 'cli.obj'}: {res.summary}\n"
+    with pytest.raises(api.InputError, match=r"^colliders\[0\]: expected a surface path or an ObjMesh, got int$"):
+        api.sculpt_resolve(before, after, [3])
+    with pytest.raises(api.InputError, match=r"SculptResolveConfig.offset \(--offset\): -1.0 is not in the range x>=0"):
+        api.SculptResolveConfig(offset=-1.0)
+
+
+@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf, -1.0])
+def test_sculpt_configs_refuse_bad_floats_naming_the_option(value):
+    from muscle_cli import api
+
+    need = {"BrushConfig": {"center": "0,0,0", "radius": 0.01, "amount": 0.001}, "SculptResolveConfig": {}}
+    for cls, floats in ((api.BrushConfig, {"radius", "amount"}), (api.SculptResolveConfig, {"offset", "epsilon"})):
+        assert set(float_fields(cls)) == floats
+        for name in floats:
+            if name == "amount" and value == -1.0:
+                assert api.BrushConfig(**{**need["BrushConfig"], "amount": value}).amount == -1.0  # pushes in
+                continue
+            with pytest.raises(api.InputError) as e:
+                cls(**{**need[cls.__name__], name: value})
+            msg = str(e.value)
+            assert msg.startswith(f"{cls.__name__}.{name} (--{name}): ") and "\n" not in msg, msg
+
+
+@pytest.mark.parametrize("module, cls, renamed", [("brush", "BrushConfig", {}),
+                                                  ("sculpt_resolve", "SculptResolveConfig", {}),
+                                                  ("check", "CheckConfig", {})])
+def test_sculpt_and_check_options_are_the_config_fields(module, cls, renamed):
+    """Every setting of the command is a field of its config with the same default and range."""
+    import importlib
+
+    import click
+
+    from muscle_cli import api
+    from muscle_cli.workflows.config import field_range
+
+    command = importlib.import_module(f"muscle_cli.commands.{module}").command
+    config = getattr(api, cls)
+    ctx = click.Context(command)
+    not_settings = {"input_path", "output", "overwrite", "report_path", "verbose", "quiet", "before", "after",
+                    "colliders", "files", "cage_path"}
+    opts = {p.name: p for p in command.params if p.name not in not_settings}
+    cfg = {f.name: f for f in fields(config)}
+    assert set(cfg) == {renamed.get(n, n) for n in opts}
+    for name, p in opts.items():
+        f = cfg[renamed.get(name, name)]
+        if not p.required:
+            assert p.get_default(ctx) == f.default, name
+        if "range" in f.metadata:
+            assert p.type._describe_range() == field_range(config, f.name).describe(), name
