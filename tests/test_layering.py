@@ -19,9 +19,6 @@ PACKAGE = Path(__file__).resolve().parents[1] / "muscle_cli"
 
 # (importing module, imported module) -> why it is still there
 ALLOWED_TODAY = {
-    ("muscle_cli.fem.constraints", "muscle_cli.io.constraints"):
-        "bind_constraints takes the parsed ConstraintSet, whose dataclasses live in io; moving the "
-        "data model out of io comes with the API's in-memory objects (issue 16)",
     ("muscle_cli.fem.constraints", "muscle_cli.io.meshes"):
         "bind_constraints makes the reader of its near meshes and sliding surfaces (io.meshes.MeshReader) "
         "itself; the callers (simulate, place) should pass one in, which changes commands/simulate.py and "

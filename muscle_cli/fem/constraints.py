@@ -14,10 +14,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from muscle_cli.errors import InputError
+from muscle_cli.fem.constraint_set import ConstraintSet
 from muscle_cli.fem.kinematics import apply_pose, manipulator_pose
 from muscle_cli.geometry.closest import TriangleMesh
 from muscle_cli.geometry.selectors import select_nodes
-from muscle_cli.io.constraints import ConstraintSet
 
 
 @dataclass
