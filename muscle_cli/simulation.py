@@ -109,6 +109,7 @@ def build_scene(bodies: list[Body], bones: list[BoneBody], cs, *, units: str, of
     from muscle_cli.fem.coupling import TieTerm, bind_ties
     from muscle_cli.fem.terms import constraint_terms
     from muscle_cli.io.cage import boundary_faces
+    from muscle_cli.io.meshes import MeshReader
 
     n_off = t_off = 0
     for b in bodies:
@@ -120,12 +121,12 @@ def build_scene(bodies: list[Body], bones: list[BoneBody], cs, *, units: str, of
     components: list[str] = []
 
     # constraints per body (hard/soft/sliding), shifted to the combined numbering
-    mesh_cache: dict = {}
+    meshes = MeshReader(cs.units if cs else "m", {})   # near meshes and sliding surfaces, each read once
     bound = []
     terms: list = []
     moving_bones = {bb.name for bb in bones if bb.motion is not None}
     for b in bodies:
-        bc = bind_constraints(cs, b.X, b.name, units, mesh_cache, ties=True)
+        bc = bind_constraints(cs, b.X, b.name, meshes, ties=True)
         for c in (cs.for_muscle(b.name) if cs is not None else []):
             if c.type == "sliding" and c.surface is not None and Path(c.surface).stem in moving_bones:
                 raise InputError(f"{cs.path}: {c.where} ({c.name!r}) slides on {Path(c.surface).name}, a keyed bone; "
@@ -148,10 +149,8 @@ def build_scene(bodies: list[Body], bones: list[BoneBody], cs, *, units: str, of
     # fascia between muscles
     hard_mask = np.zeros(len(X), dtype=bool)
     hard_mask[hard_nodes] = True
-    from muscle_cli.io.meshes import MeshReader
-
     ties = (bind_ties(cs, {b.name: (b.node_off, b.X, boundary_faces(b.cage.tets)) for b in bodies}, hard_mask,
-                      MeshReader(cs.units, mesh_cache)) if cs else None)
+                      meshes) if cs else None)
     couplings = np.zeros((0, 4), dtype=np.int64)
     if ties is not None and len(ties):
         couplings = ties.elements

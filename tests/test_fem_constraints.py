@@ -12,7 +12,7 @@ from muscle_cli.errors import InputError
 from muscle_cli.fem.constraints import bind_constraints, sliding_frames, sliding_terms, soft_terms
 from muscle_cli.geometry.closest import TriangleMesh
 from muscle_cli.io.constraints import read_constraints
-from muscle_cli.io.meshes import write_surface
+from muscle_cli.io.meshes import MeshReader, write_surface
 from muscle_cli.io.obj import ObjMesh
 
 
@@ -54,7 +54,8 @@ def test_bind_hard_soft_sliding_and_manipulator(tmp_path):
          "select": {"near": {"mesh": "plane.obj", "distance": 0.011}}}]}
     (tmp_path / "c.json").write_text(json.dumps(c))
     X = _line_cage()
-    bc = bind_constraints(read_constraints(tmp_path / "c.json"), X, "line")
+    cs = read_constraints(tmp_path / "c.json")
+    bc = bind_constraints(cs, X, "line", MeshReader(cs.units))
     assert bc.hard_nodes.tolist() == [0, 1, 29, 30]
     assert bc.soft_nodes.tolist() == [2, 3, 4, 5]               # nodes 0, 1 are hard: hard wins
     assert bc.slide_nodes.tolist() == [9, 10, 11]
@@ -100,7 +101,8 @@ def test_sliding_nodes_are_at_rest_where_they_were_bound(tmp_path):
          "select": {"near": {"mesh": "plane.obj", "distance": 0.011}}}]}
     (tmp_path / "c.json").write_text(json.dumps(c))
     X = _line_cage()
-    bc = bind_constraints(read_constraints(tmp_path / "c.json"), X, "line")
+    cs = read_constraints(tmp_path / "c.json")
+    bc = bind_constraints(cs, X, "line", MeshReader(cs.units))
     assert np.allclose(np.abs(bc.slide_offset), [0.01, 0.0, 0.01], atol=1e-15)
     cp, nrm = sliding_frames(bc, X)
     e, g, _ = sliding_terms(X[bc.slide_nodes], cp, nrm, bc.slide_k, bc.slide_offset)
@@ -109,3 +111,18 @@ def test_sliding_nodes_are_at_rest_where_they_were_bound(tmp_path):
     assert e == pytest.approx(0.0, abs=1e-18)
     e, _, _ = sliding_terms(X[bc.slide_nodes] + [0, 0, 0.002], cp, nrm, bc.slide_k, bc.slide_offset)
     assert e == pytest.approx(3 * 0.5 * 10 * 0.002**2, rel=1e-12)
+
+
+def test_constraints_naming_a_mesh_need_a_mesh_reader(tmp_path):
+    # fem reads no file: a near selector's mesh comes from the caller's reader, and without one
+    # binding says which mesh it needed instead of reading it behind the caller's back
+    s = trimesh.creation.icosphere(subdivisions=1, radius=0.05)
+    write_surface(tmp_path / "ball.obj", ObjMesh.from_triangles(s.vertices, s.faces))
+    (tmp_path / "c.json").write_text(json.dumps({"version": 1, "constraints": [
+        {"name": "n", "type": "soft", "stiffness": 10.0, "select": {"near": {"mesh": "ball.obj", "distance": 0.105}}}]}))
+    cs = read_constraints(tmp_path / "c.json")
+    with pytest.raises(ValueError, match="ball.obj; pass meshes="):
+        bind_constraints(cs, _line_cage(), "line")
+    # the line's nodes at z = 0, 0.01, ..., 0.3 within 0.105 of the 5 cm ball (the icosphere has a
+    # vertex at its pole, z = 0.05): z <= 0.155, 5 mm from the nodes either side, so 16 nodes
+    assert len(bind_constraints(cs, _line_cage(), "line", MeshReader(cs.units)).soft_nodes) == 16

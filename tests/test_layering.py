@@ -19,10 +19,6 @@ PACKAGE = Path(__file__).resolve().parents[1] / "muscle_cli"
 
 # (importing module, imported module) -> why it is still there
 ALLOWED_TODAY = {
-    ("muscle_cli.fem.constraints", "muscle_cli.io.meshes"):
-        "bind_constraints makes the reader of its near meshes and sliding surfaces (io.meshes.MeshReader) "
-        "itself; the callers (simulate, place) should pass one in, which changes commands/simulate.py and "
-        "workflows/place.py, owned by the API rewrite",
     ("muscle_cli.io.spec", "muscle_cli.cli"):
         "pipeline specs are validated against the click commands' options; the schema should come "
         "from the workflows' configs, which the API rewrite adds",

@@ -88,19 +88,23 @@ class BoundConstraints:
         return m
 
 
-def bind_constraints(cs: ConstraintSet | None, points: np.ndarray, cage_name: str, units: str = "m",
-                     mesh_cache: dict | None = None, ties: bool = False) -> BoundConstraints:
-    """Select each constraint's nodes on ``points`` (n,3) m (the cage at t = 0) and build the
-    solver arrays. `InputError` for a selector that picks nothing or a node claimed by two
-    hard constraints. Constraints tied to another muscle (``"to"``) are left to
+def _no_meshes(path, what: str):
+    raise ValueError(f"bind_constraints: the constraints name the {what} {path}; pass meshes= (a mesh reader)")
+
+
+def bind_constraints(cs: ConstraintSet | None, points: np.ndarray, cage_name: str, meshes=None,
+                     ties: bool = False) -> BoundConstraints:
+    """Select each constraint's nodes on ``points`` (n,3) float64 m (the cage at t = 0) and build
+    the solver arrays. ``meshes(path, what)``: the surface (``.vertices`` (k,3) float64 m,
+    ``.triangles`` (t,3) int) of a near selector's mesh or a sliding surface, e.g. the caller's
+    `muscle_cli.io.meshes.MeshReader` in the constraints' units (None: the constraints name no
+    mesh). `InputError` for a selector that picks nothing or a node claimed by two hard
+    constraints. Constraints tied to another muscle (``"to"``) are left to
     `muscle_cli.fem.coupling` when ``ties`` (a solve with both muscles), else an `InputError`."""
     n = len(points)
     if cs is None:
         return BoundConstraints.empty(n)
-    from muscle_cli.io.meshes import MeshReader
-
-    cache = {} if mesh_cache is None else mesh_cache
-    meshes = MeshReader(cs.units, cache)   # near selectors' meshes and sliding surfaces, each read once
+    meshes = meshes or _no_meshes
     owner = np.full(n, -1, dtype=np.int64)
     hard, soft, slide = [], [], []
     summary = []

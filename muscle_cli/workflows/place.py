@@ -250,7 +250,9 @@ def _read_constraints(run: _Run, constraints) -> None:
     if cs.constraints and not cs.for_muscle(run.name):
         raise InputError(f"{where}: no constraint applies to muscle {run.name!r} (the constraints name "
                          f"{', '.join(map(repr, named))}); pass --name to say which muscle {run.label} is")
-    run.bc = bind_constraints(cs, run.cage.points, run.name, run.units)
+    from muscle_cli.io.meshes import MeshReader
+
+    run.bc = bind_constraints(cs, run.cage.points, run.name, MeshReader(cs.units, {}))
     if len(run.bc.hard_nodes) == 0 and not run.cfg.quasistatic:
         log.warning("no hard constraint applies to %s: the muscle is free (only contacts move it)", run.name)
 
