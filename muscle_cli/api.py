@@ -6,8 +6,12 @@
 >>> placed = api.place(res.cage, "sample_data/place_biceps.json", api.PlaceConfig(steps=3),  # doctest: +SKIP
 ...                    bones=["sample_data/humerus.obj"])
 >>> placed.cage.points, placed.render_points, placed.report["max_penetration_m"]
+>>> sim = api.simulate(placed.cage, "sample_data/simulate_arm.json",               # doctest: +SKIP
+...                    api.SimulateConfig(names=["biceps"], duration=0.2), bones=["sample_data/humerus.obj"],
+...                    activations=["sample_data/activation.json"])
+>>> sim.times, sim.muscles["biceps"].points, sim.report["volume_change"]
 
-Each step takes paths or in-memory objects (`Cage`, `ObjMesh`, `ConstraintSet`), a typed config validated when it
+Each step takes paths or in-memory objects (`Cage`, `ObjMesh`, `ConstraintSet`, `Activation`), a typed config validated when it
 is made (`InputError` naming the field), and optional output paths (None: nothing is written; what
 is written goes through the same atomic, non-destructive outputs as the CLI). It returns a result
 dataclass: the objects made, the report as a dict, the files written. Errors are `InputError`
@@ -18,12 +22,16 @@ to the ``muscle_cli`` logger. SI units inside: m, kg, s, Pa.
 from __future__ import annotations
 
 from muscle_cli.errors import ComputeError, InputError
+from muscle_cli.io.activation import Activation, read_activation
 from muscle_cli.io.cage import Cage, read_cage
 from muscle_cli.io.constraints import ConstraintSet, read_constraints
 from muscle_cli.io.meshes import read_surface
 from muscle_cli.io.obj import ObjMesh
 from muscle_cli.workflows.place import PlaceConfig, PlaceResult, place
+from muscle_cli.workflows.simulate import MuscleFrames, SimulateConfig, SimulateResult, simulate
 from muscle_cli.workflows.tetra import TetraConfig, TetraResult, tetra
 
-__all__ = ["tetra", "TetraConfig", "TetraResult", "place", "PlaceConfig", "PlaceResult", "Cage", "ObjMesh",
-           "ConstraintSet", "read_cage", "read_surface", "read_constraints", "InputError", "ComputeError"]
+__all__ = ["tetra", "TetraConfig", "TetraResult", "place", "PlaceConfig", "PlaceResult", "simulate",
+           "SimulateConfig", "SimulateResult", "MuscleFrames", "Activation", "Cage", "ObjMesh",
+           "ConstraintSet", "read_cage", "read_surface", "read_constraints", "read_activation",
+           "InputError", "ComputeError"]

@@ -13,7 +13,7 @@ solve. The pieces:
   other muscles' render surfaces (BVH refitted to the positions at the start of every step);
 - frame output: positions, per-element activation, fibre stretch and von Mises stress.
 
-Everything here works on plain arrays and dataclasses; the command (`muscle_cli.commands.simulate`)
+Everything here works on plain arrays and dataclasses; the workflow (`muscle_cli.workflows.simulate`)
 reads files, writes outputs and reports.
 """
 

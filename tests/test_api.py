@@ -333,3 +333,171 @@ def test_place_refuses_inputs_of_the_wrong_kind(cli_cage):
         api.place(cli_cage, cs, bones=[("b", np.eye(3), np.array([[0, 1, 3]]))])
     with pytest.raises(api.InputError, match=r"^muscles\[0\]: expected a cage file path or a Cage, got dict$"):
         api.place(cli_cage, cs, muscles=[{}])
+
+
+# -- simulate -------------------------------------------------------------------------------------
+SIM = ["--duration", "0.05", "--fps", "100"]   # 5 steps of 0.01 s, every one a frame: a few seconds
+
+
+@pytest.fixture(scope="module")
+def sim_cli(cli_cage, tmp_path_factory):
+    """The CLI's contraction of the 400-tet biceps against the humerus (simulate_arm.json: the
+    insertion rides on the keyed forearm, whose mesh is not given), with an SDF cache; returns
+    the folder holding its outputs (out/, r.json, sdf/)."""
+    from muscle_cli.cli import main
+
+    d = tmp_path_factory.mktemp("sim")
+    with pytest.raises(SystemExit) as e:
+        main(["simulate", str(cli_cage), "--constraints", str(SAMPLE / "simulate_arm.json"), "--activation",
+              str(SAMPLE / "activation.json"), "--bone", str(SAMPLE / "humerus.obj"), *SIM, "-o", str(d / "out"),
+              "--report", str(d / "r.json"), "--sdf-cache", str(d / "sdf"), "-q"])
+    assert e.value.code in (0, None)
+    return d
+
+
+def test_simulate_in_memory_matches_the_cli_bitwise_and_writes_nothing(cli_cage, sim_cli, tmp_path, monkeypatch):
+    import meshio
+
+    from muscle_cli import api
+
+    cage = api.read_cage(cli_cage)                     # everything read before the guard
+    constraints = api.read_constraints(SAMPLE / "simulate_arm.json")
+    n_constraints = len(constraints.constraints)
+    hum = api.read_surface(SAMPLE / "humerus.obj")
+    act = api.read_activation(str(SAMPLE / "activation.json"))
+    frames = sorted((sim_cli / "out" / "biceps").glob("biceps.*.vtu"))
+    want = [meshio.read(f) for f in frames]
+    cli_rep = json.loads((sim_cli / "r.json").read_text())
+    dirs = {k: tmp_path / k for k in ("cwd", "home", "cache", "tmp")}
+    for p in dirs.values():
+        p.mkdir()
+    monkeypatch.chdir(dirs["cwd"])
+    monkeypatch.setenv("HOME", str(dirs["home"]))
+    monkeypatch.setenv("XDG_CACHE_HOME", str(dirs["cache"]))
+    monkeypatch.setattr(tempfile, "tempdir", str(dirs["tmp"]))
+    config = api.SimulateConfig(duration=0.05, fps=100)   # sdf_cache None: the SDF is built in memory
+    with pytest.MonkeyPatch.context() as mp:
+        forbid_writes(mp)
+        res = api.simulate(cage, constraints, config, bones=[("humerus", hum.vertices, hum.triangles)],
+                           activations=act)
+    assert [list(p.iterdir()) for p in dirs.values()] == [[], [], [], []]
+    assert res.outputs == [] and list(res.muscles) == ["biceps"]
+    assert len(constraints.constraints) == n_constraints   # the caller's ConstraintSet is not changed
+    m = res.muscles["biceps"]
+    assert len(res.times) == len(want) == 6 and m.points.shape == (6, cage.n_nodes, 3)
+    for i, w in enumerate(want):   # the frames' VTU points (float64, in m) are the solver's, bit for bit
+        assert w.points.dtype == m.points.dtype and np.array_equal(w.points, m.points[i]), i
+        for k, mine in (("activation", m.activation), ("stress_vm", m.stress_vm), ("fibre_stretch", m.fibre_stretch)):
+            assert np.array_equal(w.cell_data[k][0], mine[i]), (i, k)
+    objs = sorted((sim_cli / "out" / "biceps").glob("biceps.*.obj"))
+    last = api.read_surface(objs[-1], "m", closed=False).vertices
+    # the OBJ holds the render vertices as repr text (lossless), so the last frame's are equal
+    assert np.array_equal(last, m.render_points[-1])
+    for k in ("max_penetration_m", "volume_change", "hard_node_error_m", "steps", "newton_iterations", "per_frame",
+              "options", "components", "energy"):
+        assert res.report[k] == cli_rep[k], k
+    assert [g["cache_hit"] for g in res.report["scene"]["sdf"]] == [False]
+    assert res.report["inputs"] == {} and res.report["outputs"] == []
+    assert res.summary.startswith("5 steps, 6 frames in ")
+
+
+def test_simulate_with_outputs_writes_the_cli_bytes(cli_cage, sim_cli, tmp_path):
+    from muscle_cli import api
+
+    config = api.SimulateConfig(duration=0.05, fps=100, sdf_cache=sim_cli / "sdf")
+    out = tmp_path / "out"
+    res = api.simulate(str(cli_cage), SAMPLE / "simulate_arm.json", config, bones=[SAMPLE / "humerus.obj"],
+                       activations=[str(SAMPLE / "activation.json")], output=out, report=tmp_path / "r.json")
+    assert res.outputs == [out, tmp_path / "r.json"]
+    ref = sim_cli / "out"
+    mine = sorted(p.relative_to(out) for p in out.rglob("*") if p.is_file())
+    assert mine == sorted(p.relative_to(ref) for p in ref.rglob("*") if p.is_file())
+    for rel in mine:
+        if rel.name != "report.json":
+            assert (out / rel).read_bytes() == (ref / rel).read_bytes(), rel
+    rep, cli_rep = json.loads((tmp_path / "r.json").read_text()), json.loads((sim_cli / "r.json").read_text())
+    assert rep == res.report and list(rep) == list(cli_rep)
+    timing = {"wall_time_s", "solve_time_s", "steps_per_s", "phase_s", "output_time_s", "outputs", "scene"}
+    assert {k: v for k, v in rep.items() if k not in timing} == {k: v for k, v in cli_rep.items() if k not in timing}
+    assert [g["cache_hit"] for g in rep["scene"]["sdf"]] == [True]     # the CLI's cache, reused
+    with pytest.raises(api.InputError, match="folder exists; pass --overwrite"):
+        api.simulate(str(cli_cage), SAMPLE / "simulate_arm.json", config, output=out)
+
+
+SIMULATE_FLOATS = {"youngs", "tendon_youngs", "sigma_max", "poisson", "density", "dt", "duration", "fps", "tol",
+                   "damping_stiffness", "damping_mass", "collision_offset", "contact_stiffness", "contact_damping",
+                   "voxel"}
+
+
+@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf, -1.0])
+def test_simulate_config_refuses_bad_floats_naming_the_option(value):
+    from muscle_cli import api
+
+    names = float_fields(api.SimulateConfig)
+    assert set(names) == SIMULATE_FLOATS
+    for name in names:
+        with pytest.raises(api.InputError) as e:
+            api.SimulateConfig(**{name: value})
+        msg = str(e.value)
+        assert msg.startswith(f"SimulateConfig.{name} (--{name.replace('_', '-')}): ") and "\n" not in msg, msg
+        assert ("finite" in msg) if not math.isfinite(value) else ("not in the range" in msg), msg
+
+
+def test_simulate_config_refuses_bad_integers_names_and_materials():
+    from muscle_cli import api
+
+    cases = [({"newton": 0}, r"^--newton 0: expected at least 1$"),
+             ({"newton": 2.5}, r"SimulateConfig.newton \(--newton\): 2.5 is not an integer"),
+             ({"max_steps": 0}, r"SimulateConfig.max_steps \(--max-steps\): 0 is not in the range x>=1"),
+             ({"units": "in"}, r"SimulateConfig.units \(--units\): 'in'"),
+             ({"names": ["../x"]}, r"^--name '../x': expected a plain name"),
+             ({"materials": ["rubber"]}, r"^--material rubber: unknown material 'rubber'; expected one of muscle, "),
+             ({"materials": ["a=rubber"]}, r"^--material a=rubber: unknown material 'rubber'")]
+    for kwargs, message in cases:
+        with pytest.raises(api.InputError, match=message):
+            api.SimulateConfig(**kwargs)
+    assert api.SimulateConfig(names="a").names == ("a",) and api.SimulateConfig(materials=["a=Neo-Hookean"])
+
+
+def test_simulate_options_are_the_config_fields():
+    """Every `muscle simulate` setting is a SimulateConfig field with the same default and range."""
+    import click
+
+    from muscle_cli.commands.simulate import command
+    from muscle_cli.workflows.config import field_range
+    from muscle_cli.workflows.simulate import SimulateConfig
+
+    ctx = click.Context(command)
+    opts = {p.name: p for p in command.params}
+    renamed = {"cage_names": "names", "step_limit": "max_steps"}
+    not_settings = {"cages", "constraints_path", "activations", "output", "bones", "overwrite", "report_path",
+                    "preview_path", "plot_path", "usd_path", "verbose", "quiet"}
+    cfg = {f.name: f for f in fields(SimulateConfig)}
+    for pname, p in opts.items():
+        if pname in not_settings:
+            continue
+        name = renamed.get(pname, pname)
+        assert name in cfg, name
+        if p.multiple:   # repeatable (--name, --material): click passes () when none is given
+            assert cfg[name].default == (), name
+        else:
+            assert p.get_default(ctx) == cfg[name].default, name
+        if "range" in cfg[name].metadata and name != "newton":   # --newton: checked after click, as before
+            assert p.type._describe_range() == field_range(SimulateConfig, name).describe(), name
+    assert set(cfg) == {renamed.get(n, n) for n in opts} - not_settings
+
+
+def test_simulate_refuses_inputs_of_the_wrong_kind(cli_cage):
+    from muscle_cli import api
+
+    cs = SAMPLE / "simulate_arm.json"
+    with pytest.raises(api.InputError, match=r"^cages\[0\]: expected a cage file path or a Cage, got int$"):
+        api.simulate([42], cs)
+    with pytest.raises(api.InputError, match="^constraints: expected a constraints JSON path or a ConstraintSet"):
+        api.simulate(cli_cage, {"constraints": []})
+    with pytest.raises(api.InputError, match=r"^bones\[0\]: expected a surface path or a \(name, V"):
+        api.simulate(cli_cage, cs, bones=[np.zeros((3, 3))], config=api.SimulateConfig(duration=0.01))
+    with pytest.raises(api.InputError, match=r"^--activation \[0.5\]: expected a value in \[0, 1\]"):
+        api.simulate(cli_cage, cs, activations=[[0.5]])
+    with pytest.raises(api.InputError, match=r"^--activation nope=\.\.\.: 'nope' is not a muscle of this run"):
+        api.simulate(cli_cage, cs, activations={"nope": 0.5})

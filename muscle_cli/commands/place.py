@@ -20,7 +20,7 @@ from muscle_cli.commands.options import (
     report_opt,
     units_opt,
 )
-from muscle_cli.workflows.colliders import default_cache_dir  # noqa: F401 (re-exported: simulate's SDF cache)
+from muscle_cli.workflows.colliders import default_cache_dir
 from muscle_cli.workflows.place import MATERIALS, PlaceConfig
 
 

@@ -48,10 +48,9 @@ class Colliders:
 
 
 def _grid(V, T, voxel, offset, cache):
-    """The SDFCollider of surface V (n,3) m, T (t,3) int64: voxel m (None: `default_voxel`),
+    """The GridSDF of surface V (n,3) m, T (t,3) int64: voxel m (None: `default_voxel`),
     padded by 4 voxels plus twice the collision offset (m), via the disk cache (None: built in
-    memory, nothing read or written); and its info."""
-    from muscle_cli.fem.colliders import SDFCollider
+    memory, nothing read or written); and (voxel m, cache hit, build or load time s)."""
     from muscle_cli.geometry.sdf import GridSDF, default_voxel, load_or_build
 
     vox = voxel if voxel else default_voxel(V)
@@ -60,8 +59,34 @@ def _grid(V, T, voxel, offset, cache):
         sdf, hit = GridSDF.build(V, T, vox, 4 * vox + 2 * offset), False
     else:
         sdf, hit = load_or_build(V, T, vox, 4 * vox + 2 * offset, cache)
-    info = {"voxel_m": vox, "shape": list(sdf.shape), "cache_hit": bool(hit), "time_s": time.perf_counter() - t0}
-    return SDFCollider(sdf), info
+    return sdf, vox, bool(hit), time.perf_counter() - t0
+
+
+def sdf_colliders(kind: str, surfaces, *, offset, voxel=None, cache=None, motions=None) -> list:
+    """One grid-SDF collider per surface: [(name, SDFCollider, info)].
+
+    kind : the info's key of the surface ("bone" or "muscle"). surfaces : list of (path or name,
+    V (n,3) float64 m, T (t,3) int64); a surface is named by its file stem. offset : collision
+    offset, m (the grids' padding covers it). voxel : SDF voxel edge, m (None: from each
+    surface's size). cache : folder of cached SDFs (None: built in memory). motions : {name:
+    `BoneMotion`} of keyed bones (simulate's; None: all static, and the info says nothing of
+    motion). info : {kind: path, "voxel_m", "shape", "cache_hit"[, "moving"], "time_s"}, the
+    reports' ``sdf`` entries."""
+    from muscle_cli.fem.colliders import SDFCollider
+
+    out = []
+    for path, V, T in surfaces:
+        sdf, vox, hit, secs = _grid(V, T, voxel, offset, cache)
+        name = Path(path).stem
+        info = {kind: str(path), "voxel_m": vox, "shape": list(sdf.shape), "cache_hit": hit}
+        motion = None
+        if motions is not None:
+            motion = motions.get(name)
+            info["moving"] = motion is not None
+        info["time_s"] = secs
+        col = SDFCollider(sdf, motion.keys, motion.pivot) if motion else SDFCollider(sdf)
+        out.append((name, col, info))
+    return out
 
 
 def placement_colliders(bones, muscles, *, offset, voxel=None, cache=None, muscle_collider="sdf") -> Colliders:
@@ -76,11 +101,10 @@ def placement_colliders(bones, muscles, *, offset, voxel=None, cache=None, muscl
         raise ValueError(f"muscle_collider: expected one of {MUSCLE_COLLIDERS}, got {muscle_collider!r}")
     out = Colliders()
     for kind, surfaces in (("bone", bones), ("muscle", muscles if muscle_collider == "sdf" else [])):
-        for path, V, T in surfaces:
-            col, info = _grid(V, T, voxel, offset, cache)
+        for name, col, info in sdf_colliders(kind, surfaces, offset=offset, voxel=voxel, cache=cache):
             out.colliders.append(col)
-            out.names.append(Path(path).stem)
-            out.sdf.append({kind: str(path), **info})
+            out.names.append(name)
+            out.sdf.append(info)
     if out.sdf:
         out.components.append("sdf")
     if muscles and muscle_collider == "bvh":

@@ -29,6 +29,7 @@ import numpy as np
 from muscle_cli.errors import ComputeError, InputError
 from muscle_cli.io.obj import UNITS
 from muscle_cli.workflows.colliders import MUSCLE_COLLIDERS
+from muscle_cli.workflows.common import Collect, bone_arrays, check_cage, is_path
 from muscle_cli.workflows.config import (
     AT_LEAST_1,
     MAX_STEPS,
@@ -151,16 +152,6 @@ class PlaceResult:
     warnings: list[str] = field(default_factory=list)
 
 
-class _Collect:
-    """A logger stand-in that keeps the warnings (`warn_outcome` takes a logger)."""
-
-    def __init__(self):
-        self.lines: list[str] = []
-
-    def warning(self, msg: str, *args) -> None:
-        self.lines.append(msg % args if args else msg)
-
-
 def _depth(contact, x, k):
     """(k,) m: depth of each render vertex inside the colliders (0 when outside)."""
     if contact is None:
@@ -171,12 +162,6 @@ def _depth(contact, x, k):
         phi, _ = col.phi_grad(p)
         d = np.maximum(d, -phi)
     return d
-
-
-def _is_path(obj) -> bool:
-    import os
-
-    return isinstance(obj, (str, os.PathLike))
 
 
 @dataclass
@@ -203,15 +188,6 @@ class _Run:
 
 
 # -- reading --------------------------------------------------------------------------------------
-def _check_cage(cage, label: str) -> None:
-    """`InputError` unless an in-memory cage's arrays are what a cage file read gives."""
-    P, T = cage.points, cage.tets
-    if P.ndim != 2 or P.shape[1] != 3 or len(P) == 0 or not np.isfinite(P).all():
-        raise InputError(f"{label}: points must be a non-empty (n,3) array of finite coordinates in m")
-    if T.ndim != 2 or T.shape[1] != 4 or len(T) == 0 or T.min() < 0 or T.max() >= len(P):
-        raise InputError(f"{label}: tets must be a non-empty (m,4) array of node indices 0 to {len(P) - 1}")
-
-
 def _read_cage(run: _Run, cage) -> None:
     """The cage (a path or a `Cage`), its label for messages and the run's units."""
     from muscle_cli.io.cage import Cage
@@ -220,10 +196,10 @@ def _read_cage(run: _Run, cage) -> None:
     cfg, rep = run.cfg, run.rep
     if isinstance(cage, Cage):
         run.cage, run.label = cage, str(cage.path) if cage.path is not None else "<cage>"
-        _check_cage(cage, run.label)
+        check_cage(cage, run.label)
         run.units = rep["units"] = cfg.units or cage.units
         run.name = cfg.name or (Path(cage.path).stem if cage.path is not None else "muscle")
-    elif not _is_path(cage):
+    elif not is_path(cage):
         raise InputError(f"cage: expected a cage file path or a Cage, got {type(cage).__name__}")
     else:
         run.cage, run.label = read_cage_file(cage, cfg.units), str(cage)
@@ -240,7 +216,7 @@ def _read_constraints(run: _Run, constraints) -> None:
 
     if isinstance(constraints, ConstraintSet):
         cs, where = constraints, str(constraints.path)
-    elif not _is_path(constraints):
+    elif not is_path(constraints):
         raise InputError(f"constraints: expected a constraints JSON path or a ConstraintSet, got "
                          f"{type(constraints).__name__}")
     else:
@@ -272,23 +248,6 @@ def _muscle_surface(c):
     return c.points, boundary_faces(c.tets)
 
 
-def _bone_arrays(bone, i: int):
-    """(name, V (n,3) float64 m, T (t,3) int64) of an in-memory bone, checked as a file read is."""
-    from muscle_cli.geometry.surface import validate_surface
-
-    if not (isinstance(bone, tuple) and len(bone) == 3):
-        raise InputError(f"bones[{i}]: expected a surface path or a (name, V (n,3) m, T (t,3)) tuple")
-    name, V, T = bone
-    V, T = np.ascontiguousarray(V, dtype=np.float64), np.asarray(T)
-    if V.ndim != 2 or V.shape[1] != 3 or T.ndim != 2 or T.shape[1] != 3 or not np.issubdtype(T.dtype, np.integer):
-        raise InputError(f"bone {name}: expected V (n,3) float and T (t,3) int arrays, got {V.shape}, {T.shape}")
-    T = np.ascontiguousarray(T, dtype=np.int64)
-    if len(T) and (T.min() < 0 or T.max() >= len(V)):
-        raise InputError(f"bone {name}: triangles reference vertices outside 0 to {len(V) - 1}")
-    validate_surface(V, T, f"bone {name}")
-    return str(name), V, T
-
-
 def _read_colliders(run: _Run, bones, muscles) -> None:
     """Bones and other muscles (paths or in-memory) and their colliders: a grid SDF per bone and
     (by default) per other muscle; nothing the scene lacks."""
@@ -298,8 +257,8 @@ def _read_colliders(run: _Run, bones, muscles) -> None:
 
     cfg, rep = run.cfg, run.rep
     for i, b in enumerate(bones):
-        if not _is_path(b):
-            run.bone_vt.append(_bone_arrays(b, i))
+        if not is_path(b):
+            run.bone_vt.append(bone_arrays(b, i))
             continue
         m = read_surface(b, run.units, what="bone")
         rep.input(f"bone:{Path(b).name}", b)
@@ -309,7 +268,7 @@ def _read_colliders(run: _Run, bones, muscles) -> None:
             name = Path(m.path).stem if m.path is not None else f"muscle{i + 1}"
             run.muscle_vt.append((name, *_muscle_surface(m)))
             continue
-        if not _is_path(m):
+        if not is_path(m):
             raise InputError(f"muscles[{i}]: expected a cage file path or a Cage, got {type(m).__name__}")
         run.muscle_vt.append((m, *other_surface(Path(m), run.units, run.units_from)))
         rep.input(f"muscle:{Path(m).name}", m)
@@ -466,9 +425,9 @@ def _declare(cage, constraints, bones, muscles, output, render_out, report, prev
     from muscle_cli.io.atomic import Outputs
     from muscle_cli.io.cage import render_sidecar
 
-    cage_file = cage if _is_path(cage) else getattr(cage, "path", None)
-    files = [cage_file] + [constraints if _is_path(constraints) else getattr(constraints, "path", None)]
-    files += [b for b in bones if _is_path(b)] + [m if _is_path(m) else getattr(m, "path", None) for m in muscles]
+    cage_file = cage if is_path(cage) else getattr(cage, "path", None)
+    files = [cage_file] + [constraints if is_path(constraints) else getattr(constraints, "path", None)]
+    files += [b for b in bones if is_path(b)] + [m if is_path(m) else getattr(m, "path", None) for m in muscles]
     inputs = [str(p) for p in files if p is not None]
     if cage_file is not None:
         inputs.append(str(render_sidecar(cage_file)))
@@ -583,7 +542,7 @@ def _warnings(run: _Run, unconverged: list, inverted: int) -> list[str]:
     """The warnings about a run that was written (`PlaceResult.warnings`)."""
     from muscle_cli.fem.integrate import warn_outcome
 
-    out = _Collect()
+    out = Collect()
     warn_outcome(out, unconverged, run.fig["steps"], inverted)
     rest = run.fig["rest"]
     if not rest["settled"]:
