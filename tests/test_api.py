@@ -501,3 +501,41 @@ def test_simulate_refuses_inputs_of_the_wrong_kind(cli_cage):
         api.simulate(cli_cage, cs, activations=[[0.5]])
     with pytest.raises(api.InputError, match=r"^--activation nope=\.\.\.: 'nope' is not a muscle of this run"):
         api.simulate(cli_cage, cs, activations={"nope": 0.5})
+
+
+# the option groups place and simulate share (muscle_cli.commands.options): one declaration each
+SHARED = ["youngs", "poisson", "density", "dt", "newton", "tol", "quasistatic", "damping_stiffness", "damping_mass",
+          "collision_offset", "contact_stiffness", "contact_damping", "voxel", "sdf_cache", "bones", "allow_inverted",
+          "fail_on_nonconvergence", "error_estimate", "step_limit", "units", "overwrite", "report_path",
+          "preview_path", "verbose", "quiet"]
+OWN_HELP = {"youngs", "poisson", "voxel", "sdf_cache", "bones"}   # what the modulus, the SDFs, the bones are of
+OWN_DEFAULT = {"poisson": (0.45, 0.48)}   # place's isotropic solid, simulate's nearly incompressible muscle
+
+
+def test_place_and_simulate_share_their_option_groups():
+    """The options both commands have are declared once: the same flags, type, range and help
+    (but for the phrase naming what they are of) and default (but for --poisson's)."""
+    import click
+
+    from muscle_cli.commands.place import command as place
+    from muscle_cli.commands.simulate import command as simulate
+
+    p, s = ({o.name: o for o in c.params} for c in (place, simulate))
+    for name in SHARED:
+        a, b = p[name], s[name]
+        assert (a.opts, a.secondary_opts, a.multiple, a.is_flag) == (b.opts, b.secondary_opts, b.multiple,
+                                                                     b.is_flag), name
+        assert type(a.type) is type(b.type), name
+        if hasattr(a.type, "_describe_range"):
+            assert a.type._describe_range() == b.type._describe_range(), name
+        assert (a.default, b.default) == OWN_DEFAULT.get(name, (a.default, a.default)), name
+        if name not in OWN_HELP:
+            assert a.help == b.help, name
+    # and the float options of both refuse NaN and inf (FiniteFloat), with their range
+    for cmd in (p, s):
+        floats = [o for o in cmd.values() if isinstance(o.type, click.FloatRange)]
+        assert {o.name for o in floats} >= {"youngs", "collision_offset", "voxel", "tol"}
+        for o in floats:
+            for bad in ("nan", "inf"):
+                with pytest.raises(click.BadParameter, match="is not a finite number"):
+                    o.type.convert(bad, o, None)

@@ -110,3 +110,90 @@ max_steps_opt = click.option("--max-steps", "step_limit", type=click.IntRange(mi
 max_tets_opt = click.option("--max-tets", "tet_limit", type=click.IntRange(min=20), default=MAX_TETS, show_default=True,
                             help="Refuse a cage of more tets than this (--target-tets, --cage-faces, or the "
                                  "surface's volume over --max-volume).")
+
+
+# -- option groups shared by place and simulate: one declaration each, from the configs --------------
+def config_option(cls, name: str, *decls: str, help: str, **kw):
+    """The click option of field ``name`` of the workflow config class ``cls``: ``--name-with-dashes``
+    (or ``decls``), the field's default, and its type from the field's `Range` (`config_type`) or
+    choices, so the option and the config cannot disagree."""
+    from dataclasses import MISSING, fields
+
+    f = next(f for f in fields(cls) if f.name == name)
+    if "range" in f.metadata:
+        kw.setdefault("type", config_type(cls, name))
+    elif "choices" in f.metadata:
+        kw.setdefault("type", click.Choice(list(f.metadata["choices"])))
+    default = None if f.default is MISSING else f.default
+    if isinstance(default, bool) and "/" not in "".join(decls):
+        kw.setdefault("is_flag", True)
+    kw.setdefault("show_default", default is not None and not kw.get("is_flag", False))
+    return click.option(*(decls or ("--" + name.replace("_", "-"),)), default=default, help=help, **kw)
+
+
+def _stack(*decorators):
+    """Apply ``decorators`` as if written one above the other, first on top."""
+    def apply(f):
+        for d in reversed(decorators):
+            f = d(f)
+        return f
+    return apply
+
+
+def solver_options(cls, *, youngs: str = "Young's modulus, Pa.", poisson: str | None = None):
+    """The solver's options: --youngs, --poisson, --density, --dt, --newton, --tol, --quasistatic,
+    --damping-stiffness, --damping-mass (``youngs``/``poisson``: what the modulus and ratio are of)."""
+    return _stack(
+        config_option(cls, "youngs", help=youngs),
+        config_option(cls, "poisson", help=poisson),
+        config_option(cls, "density", help="kg/m^3."),
+        config_option(cls, "dt", help="Time step, s."),
+        # type int, then checked >= 1 by the config with its message (--newton 0: expected at least 1)
+        click.option("--newton", type=int, default=cls.newton, show_default=True,
+                     help="Max Newton iterations per step (1: VEGA-linearised)."),
+        config_option(cls, "tol", help="Newton stops when max|dx| < tol * (bounding-box diagonal) * dt / 1 s."),
+        config_option(cls, "quasistatic", help="Drop inertia and damping (a sequence of equilibria)."),
+        config_option(cls, "damping_stiffness", help="Rayleigh beta, s."),
+        config_option(cls, "damping_mass", help="Rayleigh alpha, 1/s."),
+    )
+
+
+def contact_options(cls, *, voxel_of: str):
+    """The contact's options: --collision-offset, --contact-stiffness, --contact-damping, --voxel,
+    --sdf-cache (``voxel_of``: which surfaces are SDFs, for --voxel's and --sdf-cache's help)."""
+    return _stack(
+        config_option(cls, "collision_offset", help="Offset hull delta, m."),
+        config_option(cls, "contact_stiffness", help="Penalty stiffness, N/m per render vertex."),
+        config_option(cls, "contact_damping",
+                      help="Contact damping, s (times the stiffness; 0.002 cost 1 unconverged step of 75 on the "
+                           "sample arm in place)."),
+        config_option(cls, "voxel", help=f"SDF voxel size, m (default: from the size of each of the {voxel_of})."),
+        click.option("--sdf-cache", type=FilePath(file_okay=False), default=None,
+                     help=f"Folder of cached SDFs of the {voxel_of} (default: $XDG_CACHE_HOME/muscle_cli/sdf)."),
+    )
+
+
+def bone_option(keyed: str = ""):
+    """--bone (repeatable); ``keyed``: how the command moves a bone, for the help."""
+    return click.option("--bone", "bones", multiple=True, type=FilePath(dir_okay=False),
+                        help=f"Bone surface (a grid SDF){keyed}. Repeatable.")
+
+
+def outcome_options(cls):
+    """What counts as a failure, and the run's bounds: --allow-inverted, --fail-on-nonconvergence,
+    --error-estimate, --max-steps."""
+    return _stack(
+        config_option(cls, "allow_inverted",
+                      help="Write the result even if tets are inverted at the end (by default that is a failure, "
+                           "exit 1)."),
+        config_option(cls, "fail_on_nonconvergence", help="Exit 1 (writing nothing) if any step did not converge."),
+        config_option(cls, "error_estimate",
+                      help="Also estimate each step's local error by step doubling (two half steps from the same "
+                           "state; 2-3x the solve time): step_doubling_error per step in the report."),
+        max_steps_opt,
+    )
+
+
+def output_options(f):
+    """--units, --overwrite, --report, --preview and -v/-q."""
+    return _stack(units_opt, overwrite_opt, report_opt, preview_opt, common)(f)

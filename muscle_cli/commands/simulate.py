@@ -12,27 +12,23 @@ import click
 
 from muscle_cli.commands.options import (
     FilePath,
-    common,
-    config_type,
+    bone_option,
+    config_option,
+    contact_options,
     log,
-    max_steps_opt,
-    overwrite_opt,
-    preview_opt,
-    report_opt,
-    units_opt,
+    outcome_options,
+    output_options,
+    solver_options,
 )
 from muscle_cli.workflows.colliders import default_cache_dir
 from muscle_cli.workflows.simulate import MATERIALS, SimulateConfig
 
 
-def _type(name: str) -> click.ParamType:
-    return config_type(SimulateConfig, name)
-
-
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
 @click.argument("cages", metavar="CAGE.vtu [CAGE2.vtu ...]", nargs=-1, required=True, type=FilePath(dir_okay=False))
 @click.option("--name", "cage_names", multiple=True,
-              help="Muscle name of each CAGE in order, for the constraints' \"muscle\"/\"to\" keys (default: the file stems). Repeatable.")
+              help="Muscle name of each CAGE in order, for the constraints' \"muscle\"/\"to\" keys (default: the file "
+                   "stems). Repeatable.")
 @click.option("--constraints", "constraints_path", type=FilePath(dir_okay=False), default=None,
               help="Constraints JSON (hard, soft, sliding; bone keys; fascia ties between muscles).")
 @click.option("--activation", "activations", multiple=True,
@@ -41,48 +37,25 @@ def _type(name: str) -> click.ParamType:
               help="Output folder: NAME.pvd + NAME/NAME.####.vtu and .obj frames, report.json.")
 @click.option("--material", "materials", multiple=True,
               help=f"{'|'.join(MATERIALS)}; NAME=... for one muscle. Repeatable. Default muscle.")
-@click.option("--youngs", type=_type("youngs"), default=50e3, show_default=True, help="Young's modulus of the belly, Pa.")
-@click.option("--tendon-youngs", type=_type("tendon_youngs"), default=1e7, show_default=True,
-              help="Young's modulus of the tendon region, Pa (stiff: a tendon is far thinner than the belly it carries).")
-@click.option("--sigma-max", type=_type("sigma_max"), default=1e5, show_default=True, help="Maximum isometric fibre stress, Pa.")
-@click.option("--poisson", type=_type("poisson"), default=0.48, show_default=True,
-              help="Poisson's ratio (0.48: muscle keeps its volume within ~3 %% under full activation).")
-@click.option("--density", type=_type("density"), default=1060.0, show_default=True, help="kg/m^3.")
-@click.option("--dt", type=_type("dt"), default=0.01, show_default=True, help="Time step, s.")
-@click.option("--duration", type=_type("duration"), default=None, help="Simulated time, s (default: the last key of the activation, constraints and bones).")
-@click.option("--fps", type=_type("fps"), default=24.0, show_default=True, help="Output frames per second (the nearest step is written).")
-@click.option("--newton", type=int, default=10, show_default=True, help="Max Newton iterations per step.")
-@click.option("--tol", type=_type("tol"), default=1e-4, show_default=True,
-              help="Newton stops when max|dx| < tol * (bounding-box diagonal) * dt / 1 s.")
-@click.option("--quasistatic", is_flag=True, help="Drop inertia and damping (a sequence of equilibria).")
-@click.option("--damping-stiffness", type=_type("damping_stiffness"), default=0.01, show_default=True, help="Rayleigh beta, s.")
-@click.option("--damping-mass", type=_type("damping_mass"), default=0.0, show_default=True, help="Rayleigh alpha, 1/s.")
-@click.option("--bone", "bones", multiple=True, type=FilePath(dir_okay=False),
-              help="Bone surface (SDF); keyed by the constraints file's \"bones\" entry of its file stem. Repeatable.")
-@click.option("--collision-offset", type=_type("collision_offset"), default=0.001, show_default=True, help="Offset hull delta, m.")
-@click.option("--contact-stiffness", type=_type("contact_stiffness"), default=2000.0, show_default=True, help="Penalty stiffness, N/m per render vertex.")
-@click.option("--contact-damping", type=_type("contact_damping"), default=0.0, show_default=True, help="Contact damping, s.")
-@click.option("--muscle-collisions/--no-muscle-collisions", default=True, show_default=True,
-              help="Collide the muscles with each other (BVH of each render surface, refitted per step).")
-@click.option("--voxel", type=_type("voxel"), default=None, help="SDF voxel size, m (default: from the bone size).")
-@click.option("--sdf-cache", type=FilePath(file_okay=False), default=None,
-              help="Folder of cached bone SDFs (default: $XDG_CACHE_HOME/muscle_cli/sdf).")
+@solver_options(SimulateConfig, youngs="Young's modulus of the belly, Pa.",
+                poisson="Poisson's ratio (0.48: muscle keeps its volume within ~3 %% under full activation).")
+@config_option(SimulateConfig, "tendon_youngs",
+               help="Young's modulus of the tendon region, Pa (stiff: a tendon is far thinner than the belly it "
+                    "carries).")
+@config_option(SimulateConfig, "sigma_max", help="Maximum isometric fibre stress, Pa.")
+@config_option(SimulateConfig, "duration",
+               help="Simulated time, s (default: the last key of the activation, constraints and bones).")
+@config_option(SimulateConfig, "fps", help="Output frames per second (the nearest step is written).")
+@bone_option("; keyed by the constraints file's \"bones\" entry of its file stem")
+@contact_options(SimulateConfig, voxel_of="bones")
+@config_option(SimulateConfig, "muscle_collisions", "--muscle-collisions/--no-muscle-collisions",
+               help="Collide the muscles with each other (BVH of each render surface, refitted per step).")
 @click.option("--usd", "usd_path", type=FilePath(dir_okay=False), default=None,
               help="Also write a USD cache (.usdc/.usda) of the render meshes and bones (needs usd-core).")
 @click.option("--plot", "plot_path", type=FilePath(dir_okay=False), default=None,
               help="PNG plot of activation, volume change and fibre stretch against time.")
-@click.option("--allow-inverted", is_flag=True,
-              help="Write the result even if tets are inverted at the end (by default that is a failure, exit 1).")
-@click.option("--fail-on-nonconvergence", is_flag=True, help="Exit 1 (writing nothing) if any step did not converge.")
-@click.option("--error-estimate", is_flag=True,
-              help="Also estimate each step's local error by step doubling (two half steps from the same state; "
-                   "2-3x the solve time): step_doubling_error per step in the report.")
-@max_steps_opt
-@units_opt
-@overwrite_opt
-@report_opt
-@preview_opt
-@common
+@outcome_options(SimulateConfig)
+@output_options
 def command(cages, cage_names, constraints_path, activations, output, materials, youngs, tendon_youngs, sigma_max, poisson,
             density, dt, duration, fps, newton, tol, quasistatic, damping_stiffness, damping_mass, bones,
             collision_offset, contact_stiffness, contact_damping, muscle_collisions, voxel, sdf_cache, usd_path,
