@@ -77,7 +77,7 @@ steps:
     constraints: ${data}/place_brachialis.json
     bone: [ "${data}/FMA23130.stl", "${data}/FMA23464.stl", "${data}/FMA23467.stl" ]
     material: fixed_corotated
-    collision-offset: 0.0002      # m (place's lengths are in m): 0.2 mm, see above
+    collision-offset: 0.2         # mm (the run's unit, the cages' marker), see above
     settle: auto
     damping-mass: 5
     tol: 0.001
@@ -93,7 +93,7 @@ steps:
     bone: [ "${data}/FMA23130.stl", "${data}/FMA23464.stl" ]
     muscle: ${brachialis_placed.out}
     material: fixed_corotated
-    collision-offset: 0.0002      # m (place's lengths are in m): 0.2 mm, see above
+    collision-offset: 0.2         # mm (the run's unit, the cages' marker), see above
     settle: auto
     damping-mass: 5
     tol: 0.001
@@ -109,7 +109,7 @@ steps:
     bone: ${data}/FMA23130.stl
     muscle: [ "${brachialis_placed.out}", "${long_placed.out}" ]
     material: fixed_corotated
-    collision-offset: 0.0002      # m (place's lengths are in m): 0.2 mm, see above
+    collision-offset: 0.2         # mm (the run's unit, the cages' marker), see above
     settle: auto
     damping-mass: 5
     tol: 0.001
@@ -172,7 +172,7 @@ steps:
     report: ${out}/simulate.json
     preview: ${out}/simulate.png
     plot: ${out}/simulate_plot.png
-    collision-offset: 0.0002      # m: the placements' 0.2 mm hull (with 1 mm, every vertex placed
+    collision-offset: 0.2         # mm: the placements' 0.2 mm hull (with 1 mm, every vertex placed
                                   # 0.2-1 mm from a bone is pushed at step 1: 81 of 100 steps
                                   # unconverged against 3, and twice the time)
     muscle-collisions: false

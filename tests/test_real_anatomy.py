@@ -345,7 +345,7 @@ def _place(cli, tmp_path, cage, cons, bones, muscles, tag):
     out, obj, rep = tmp_path / f"{tag}.vtu", tmp_path / f"{tag}.obj", tmp_path / f"{tag}.json"
     args = [a for b in bones for a in ("--bone", BP3D / f"{b}.stl")] + [a for m in muscles for a in ("--muscle", m)]
     r = cli("place", cage, "--constraints", BP3D / cons, *args, "--material", "fixed_corotated", "--settle", "auto",
-            "--damping-mass", 5, "--tol", 1e-3, "--collision-offset", 2e-4, "-o", out, "--render-out", obj,
+            "--damping-mass", 5, "--tol", 1e-3, "--collision-offset", 0.2, "-o", out, "--render-out", obj,
             "--report", rep, "--sdf-cache", tmp_path / "sdf")
     assert r.code == 0, r.err
     assert "not settled" not in r.out + r.err

@@ -234,7 +234,7 @@ def test_arm_bodyparts3d_yaml_places_the_muscles_against_each_other(cli, monkeyp
     assert f"--bone {d}/FMA23130.stl --bone {d}/FMA23464.stl --muscle {o}/brachialis_placed.vtu " in long_
     assert f"--muscle {o}/brachialis_placed.vtu --muscle {o}/long_placed.vtu " in short
     for c in (brach, long_, short, cmds[10]):
-        assert "--collision-offset 0.0002 " in c + " "
+        assert "--collision-offset 0.2 " in c + " "   # mm, the run's unit
     assert "--units mm --offset 0.2 " in cmds[8] + " "
 
 

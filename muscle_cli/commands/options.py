@@ -125,10 +125,18 @@ def config_option(cls, name: str, *decls: str, help: str, **kw):
     elif "choices" in f.metadata:
         kw.setdefault("type", click.Choice(list(f.metadata["choices"])))
     default = None if f.default is MISSING else f.default
+    if "length_m" in f.metadata:   # a length in the run's unit (workflows.config.length)
+        kw.setdefault("metavar", "LENGTH")
+        if f.metadata["length_m"] is not None:
+            kw.setdefault("show_default", f"{f.metadata['length_m'] * 1e3:g} mm")
+        help = f"{help} {LENGTH_HELP}"
     if isinstance(default, bool) and "/" not in "".join(decls):
         kw.setdefault("is_flag", True)
     kw.setdefault("show_default", default is not None and not kw.get("is_flag", False))
     return click.option(*(decls or ("--" + name.replace("_", "-"),)), default=default, help=help, **kw)
+
+
+LENGTH_HELP = "A length in the run's unit: --units, else the cage VTU's units marker, else m."
 
 
 def _stack(*decorators):
@@ -162,12 +170,12 @@ def contact_options(cls, *, voxel_of: str):
     """The contact's options: --collision-offset, --contact-stiffness, --contact-damping, --voxel,
     --sdf-cache (``voxel_of``: which surfaces are SDFs, for --voxel's and --sdf-cache's help)."""
     return _stack(
-        config_option(cls, "collision_offset", help="Offset hull delta, m."),
+        config_option(cls, "collision_offset", help="Offset hull delta."),
         config_option(cls, "contact_stiffness", help="Penalty stiffness, N/m per render vertex."),
         config_option(cls, "contact_damping",
                       help="Contact damping, s (times the stiffness; 0.002 cost 1 unconverged step of 75 on the "
                            "sample arm in place)."),
-        config_option(cls, "voxel", help=f"SDF voxel size, m (default: from the size of each of the {voxel_of})."),
+        config_option(cls, "voxel", help=f"SDF voxel size (default: from the size of each of the {voxel_of})."),
         click.option("--sdf-cache", type=FilePath(file_okay=False), default=None,
                      help=f"Folder of cached SDFs of the {voxel_of} (default: $XDG_CACHE_HOME/muscle_cli/sdf)."),
     )

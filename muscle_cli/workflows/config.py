@@ -69,6 +69,26 @@ def number(default: Any, rng: Range) -> Any:
     return field(default=default, metadata={"range": rng})
 
 
+def length(default_m: float | None, rng: Range) -> Any:
+    """A dataclass field of a length in the run's length unit (``--units``, else the cage VTU's
+    units marker, else m), whose value (when not None) must lie in ``rng`` (in that unit). None,
+    the default, means ``default_m`` metres (None: the workflow decides) whatever the unit; the
+    workflow converts it once, when the run's unit is known (`to_metres`)."""
+    return field(default=None, metadata={"range": rng, "length_m": default_m})
+
+
+def to_metres(cfg, name: str, units: str) -> float | None:
+    """Length field ``name`` of ``cfg`` in m, for a run whose length unit is ``units``: the value
+    times the unit's metres (1.0 for m: the value itself, bit for bit), or the field's default
+    in m when it is None."""
+    from muscle_cli.io.obj import UNITS
+
+    v = getattr(cfg, name)
+    if v is None:
+        return next(f.metadata["length_m"] for f in fields(cfg) if f.name == name)
+    return v * UNITS[units]
+
+
 def choice(default: str, options: tuple[str, ...]) -> Any:
     """A dataclass field with ``default`` that must be one of ``options``."""
     return field(default=default, metadata={"choices": options})

@@ -39,7 +39,9 @@ from muscle_cli.workflows.config import (
     Range,
     choice,
     count_steps,
+    length,
     number,
+    to_metres,
     validate_fields,
 )
 
@@ -74,9 +76,10 @@ class PlaceConfig:
     ``contact_ramp`` if later, plus ``settle``). settle : s after that, or "auto" (step on until
     at rest, ``settle_tol`` of the bounding-box diagonal, for at most ``settle_max`` s).
     newton, tol : Newton's iterations and tolerance. damping_stiffness (s), damping_mass (1/s) :
-    Rayleigh damping. collision_offset (m), contact_stiffness (N/m), contact_damping (s),
-    contact_ramp (s) : the penalty contact. voxel (m) : the SDFs' voxel (None: from each
-    surface's size). sdf_cache : folder of cached SDFs (None: built in memory, nothing written;
+    Rayleigh damping. collision_offset (None: 1 mm), contact_stiffness (N/m), contact_damping (s),
+    contact_ramp (s) : the penalty contact. voxel : the SDFs' voxel (None: from each surface's
+    size). collision_offset and voxel are lengths in the run's unit (``units``, else the cage's
+    units marker, else m), converted to m once the cage is read. sdf_cache : folder of cached SDFs (None: built in memory, nothing written;
     the CLI passes $XDG_CACHE_HOME/muscle_cli/sdf). muscle_collider : "sdf" or "bvh". name : this
     muscle's name in the constraints (None: the cage file's stem). max_steps : refuse longer runs.
     units : the unit of the mesh files read and written (None: the cage's).
@@ -99,11 +102,11 @@ class PlaceConfig:
     damping_mass: float = number(0.0, NONNEGATIVE)
     mass: str = choice("lumped", MASSES)
     quasistatic: bool = False
-    collision_offset: float = number(0.001, NONNEGATIVE)
+    collision_offset: float | None = length(0.001, NONNEGATIVE)
     contact_stiffness: float = number(2000.0, POSITIVE)
     contact_damping: float = number(0.0, NONNEGATIVE)
     contact_ramp: float = number(0.1, NONNEGATIVE)
-    voxel: float | None = number(None, POSITIVE)
+    voxel: float | None = length(None, POSITIVE)
     sdf_cache: str | Path | None = None
     muscle_collider: str = choice("sdf", MUSCLE_COLLIDERS)
     name: str | None = None
@@ -173,6 +176,8 @@ class _Run:
     label: str = "<cage>"
     units: str = "m"
     units_from: str | None = None
+    offset: float = 0.0          # the collision offset, m
+    voxel: float | None = None   # the SDFs' voxel, m (None: from each surface's size)
     cage: Any = None
     name: str = ""
     bc: Any = None
@@ -207,6 +212,7 @@ def _read_cage(run: _Run, cage) -> None:
         rep.input("cage", cage)
         run.name = cfg.name or Path(cage).stem
     run.units_from = None if cfg.units else run.label  # without --units the cage's units are the run's
+    run.offset, run.voxel = to_metres(cfg, "collision_offset", run.units), to_metres(cfg, "voxel", run.units)
 
 
 def _read_constraints(run: _Run, constraints) -> None:
@@ -272,7 +278,7 @@ def _read_colliders(run: _Run, bones, muscles) -> None:
             raise InputError(f"muscles[{i}]: expected a cage file path or a Cage, got {type(m).__name__}")
         run.muscle_vt.append((m, *other_surface(Path(m), run.units, run.units_from)))
         rep.input(f"muscle:{Path(m).name}", m)
-    run.built = placement_colliders(run.bone_vt, run.muscle_vt, offset=cfg.collision_offset, voxel=cfg.voxel,
+    run.built = placement_colliders(run.bone_vt, run.muscle_vt, offset=run.offset, voxel=run.voxel,
                                     cache=Path(cfg.sdf_cache) if cfg.sdf_cache else None,
                                     muscle_collider=cfg.muscle_collider)
     for c in run.built.components:
@@ -308,7 +314,7 @@ def _model(run: _Run, renders: bool) -> None:
         run.attached = hard[cage.tets[etet]].any(axis=1)
     if run.built.colliders:
         exclude = [None] * len(run.bone_vt) + [run.attached] * len(run.muscle_vt)
-        run.contact = ContactTerm(cage.tets, etet, ew, run.built.colliders, cfg.collision_offset,
+        run.contact = ContactTerm(cage.tets, etet, ew, run.built.colliders, run.offset,
                                   cfg.contact_stiffness, damping=cfg.contact_damping, h=cfg.dt, names=run.built.names,
                                   ramp=cfg.contact_ramp, x0=cage.points, exclude=exclude)
         terms.append(run.contact)
@@ -465,11 +471,11 @@ def _write(outs, paths: dict, run: _Run, placed) -> None:
         run.rep.component("preview")
 
 
-def _options_report(cfg: PlaceConfig, solver) -> dict:
+def _options_report(cfg: PlaceConfig, solver, offset_m: float) -> dict:
     return {"material": cfg.material, "youngs_pa": cfg.youngs, "poisson": cfg.poisson, "density": cfg.density,
             "dt_s": cfg.dt, "newton": cfg.newton, "damping_stiffness_s": cfg.damping_stiffness,
             "damping_mass_per_s": cfg.damping_mass, "mass": cfg.mass, "quasistatic": cfg.quasistatic,
-            "collision_offset_m": cfg.collision_offset, "muscle_collider": cfg.muscle_collider,
+            "collision_offset_m": offset_m, "muscle_collider": cfg.muscle_collider,
             "contact_stiffness_n_per_m": cfg.contact_stiffness, "contact_damping_s": cfg.contact_damping,
             "contact_ramp_s": cfg.contact_ramp, "settle": cfg.settle, "settle_max_s": cfg.settle_max,
             "settle_tol": cfg.settle_tol, "linear_solver": solver.solver.method}
@@ -498,7 +504,7 @@ def _fill_report(run: _Run, stats: list, written: list) -> None:
                     "soft_nodes": int(len(bc.soft_nodes)), "sliding_nodes": int(len(bc.slide_nodes)),
                     "constraints": bc.summary, "colliders": cnames, "sdf": run.built.sdf,
                     "attached_render_vertices": int(run.attached.sum())}
-    rep["options"] = _options_report(run.cfg, run.solver)
+    rep["options"] = _options_report(run.cfg, run.solver, run.offset)
     rep.data.update(run_figures(stats, f["steps"], f["run_s"], run.cfg.error_estimate))
     rep["simulated_time_s"] = run.solver.t
     # at rest at the end? (SettleWatch states the criterion)

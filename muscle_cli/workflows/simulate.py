@@ -38,7 +38,9 @@ from muscle_cli.workflows.config import (
     Range,
     choice,
     count_steps,
+    length,
     number,
+    to_metres,
     validate_fields,
 )
 
@@ -115,9 +117,11 @@ class SimulateConfig:
     (kg/m^3) : the material. dt (s) : time step. duration (s) : the run's length (None: the
     last key of the activations, constraints and bones). fps : output frames per second.
     newton, tol : Newton's iterations and tolerance. damping_stiffness (s), damping_mass (1/s) :
-    Rayleigh damping. collision_offset (m), contact_stiffness (N/m), contact_damping (s) : the
-    penalty contact. muscle_collisions : the muscles collide with each other. voxel (m) : the
-    bones' SDF voxel (None: from each bone's size). sdf_cache : folder of cached SDFs (None:
+    Rayleigh damping. collision_offset (None: 1 mm), contact_stiffness (N/m), contact_damping (s) :
+    the penalty contact. muscle_collisions : the muscles collide with each other. voxel : the
+    bones' SDF voxel (None: from each bone's size). collision_offset and voxel are lengths in the
+    run's unit (``units``, else the first cage's units marker, else m), converted to m once the
+    cages are read. sdf_cache : folder of cached SDFs (None:
     built in memory, nothing written; the CLI passes $XDG_CACHE_HOME/muscle_cli/sdf).
     max_steps : refuse runs of more steps or frames. units : the unit of the mesh files read
     and written (None: the first cage's).
@@ -138,11 +142,11 @@ class SimulateConfig:
     quasistatic: bool = False
     damping_stiffness: float = number(0.01, NONNEGATIVE)
     damping_mass: float = number(0.0, NONNEGATIVE)
-    collision_offset: float = number(0.001, NONNEGATIVE)
+    collision_offset: float | None = length(0.001, NONNEGATIVE)
     contact_stiffness: float = number(2000.0, POSITIVE)
     contact_damping: float = number(0.0, NONNEGATIVE)
     muscle_collisions: bool = True
-    voxel: float | None = number(None, POSITIVE)
+    voxel: float | None = length(None, POSITIVE)
     sdf_cache: str | Path | None = None
     allow_inverted: bool = False
     fail_on_nonconvergence: bool = False
@@ -217,6 +221,8 @@ class _Run:
     act_read: set = field(default_factory=set)   # ids of the activations read from files here
     mats: dict = field(default_factory=dict)
     units: str | None = None
+    offset: float = 0.0          # the collision offset, m
+    voxel: float | None = None   # the bones' SDF voxel, m (None: from each bone's size)
     duration: float = 0.0
     steps: int = 0
     frames: list = field(default_factory=list)
@@ -333,6 +339,7 @@ def _read_muscles(run: _Run, cages: list) -> None:
         path = Path(src) if is_path(src) else (Path(cage.path) if cage.path is not None else None)
         run.bodies.append(Body(name, path, cage, cage.points.copy(), run.mats[name], run.act[name], etet, ew, rtri))
     run.units = run.rep["units"] = units
+    run.offset, run.voxel = to_metres(run.cfg, "collision_offset", units), to_metres(run.cfg, "voxel", units)
 
 
 def _bind_constraints(run: _Run) -> None:
@@ -374,7 +381,7 @@ def _read_bones(run: _Run, bones: list) -> None:
         run.rep.input(f"bone:{Path(b).name}", b)
         surfaces.append((b, m.vertices, m.triangles))
     motions = cs.bones if cs is not None else {}
-    built = sdf_colliders("bone", surfaces, offset=cfg.collision_offset, voxel=cfg.voxel,
+    built = sdf_colliders("bone", surfaces, offset=run.offset, voxel=run.voxel,
                           cache=Path(cfg.sdf_cache) if cfg.sdf_cache else None, motions=motions)
     for (path, V, T), (stem, col, info) in zip(surfaces, built):
         run.sdf_info.append(info)
@@ -416,7 +423,7 @@ def _model(run: _Run) -> None:
     from muscle_cli.simulation import build_scene, element_groups, volume
 
     cfg, bodies = run.cfg, run.bodies
-    run.scene = scene = build_scene(bodies, run.bone_bodies, run.cs, units=run.units, offset=cfg.collision_offset,
+    run.scene = scene = build_scene(bodies, run.bone_bodies, run.cs, units=run.units, offset=run.offset,
                                     stiffness=cfg.contact_stiffness, damping=cfg.contact_damping, dt=cfg.dt,
                                     muscle_collisions=cfg.muscle_collisions)
     if len(scene.hard_nodes) == 0 and not cfg.quasistatic:
@@ -680,7 +687,7 @@ def _fill_report(run: _Run, outs: _Outputs, pen: dict, hard_err: float) -> None:
                       "poisson": cfg.poisson, "density": cfg.density, "dt_s": cfg.dt, "duration_s": run.duration,
                       "fps": cfg.fps, "newton": cfg.newton, "tol": cfg.tol, "quasistatic": cfg.quasistatic,
                       "damping_stiffness_s": cfg.damping_stiffness, "damping_mass_per_s": cfg.damping_mass,
-                      "collision_offset_m": cfg.collision_offset, "contact_stiffness_n_per_m": cfg.contact_stiffness,
+                      "collision_offset_m": run.offset, "contact_stiffness_n_per_m": cfg.contact_stiffness,
                       "contact_damping_s": cfg.contact_damping, "muscle_collisions": cfg.muscle_collisions,
                       "linear_solver": run.solver.solver.method}
     rep.data.update(run_figures(run.stats, run.steps, run.run_s, cfg.error_estimate))
