@@ -63,6 +63,20 @@ def test_readme_example_runs_and_matches_the_cli_bitwise(cli_cage, tmp_path, mon
     for mine, cli in (("biceps_placed.vtu", "p.vtu"), ("biceps_placed.render.obj", "p.render.obj"),
                       ("biceps_placed.obj", "p.obj")):
         assert (tmp_path / "build" / mine).read_bytes() == (ref / cli).read_bytes(), mine
+    # and its simulate example: the command's frames for the same settings, from the CLI's placement
+    assert 'SimulateConfig(names=["biceps"], duration=0.05, fps=100, voxel=0.003)' in code
+    with pytest.raises(SystemExit) as e:
+        main(["simulate", str(ref / "p.vtu"), "--name", "biceps", "--constraints", str(SAMPLE / "simulate_arm.json"),
+              "--activation", str(SAMPLE / "activation.json"), "--bone", str(SAMPLE / "humerus.obj"), "--duration",
+              "0.05", "--fps", "100", "--voxel", "0.003", "-o", str(ref / "sim"), "--sdf-cache", str(tmp_path / "sdf"),
+              "-q"])
+    assert e.value.code in (0, None)
+    mine, cli = tmp_path / "build" / "sim", ref / "sim"
+    files = sorted(p.relative_to(cli) for p in cli.rglob("*") if p.is_file() and p.name != "report.json")
+    assert len(files) == 1 + 2 * 6 + 1   # the pvd, 6 frames' VTU and OBJ, the folder's marker
+    assert files == sorted(p.relative_to(mine) for p in mine.rglob("*") if p.is_file() and p.name != "report.json")
+    for rel in files:
+        assert (mine / rel).read_bytes() == (cli / rel).read_bytes(), rel
 
 
 def _in_ctypes_probe() -> bool:
