@@ -30,7 +30,7 @@ ALLOWED_TODAY = {
         "commands/tetra.py and commands/place.py (the API rewrite's)",
     ("muscle_cli.geometry.sdf", "muscle_cli.io.atomic"):
         "load_or_build's on-disk SDF cache writes atomically; it belongs in the workflow layer, "
-        "and its callers are commands/place.py and commands/simulate.py",
+        "where its one caller is now (workflows/colliders.py, for place and simulate)",
     ("muscle_cli.geometry.wrap", "muscle_cli.fem.integrate"):
         "the wrap's cage relaxation runs the FEM solver; it moves to the workflow layer with "
         "the API rewrite (a large move of tested numerics)",
