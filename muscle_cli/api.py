@@ -9,8 +9,12 @@
 >>> s1 = api.read_surface("build/biceps_placed.obj", closed=False)                     # doctest: +SKIP
 >>> rest = api.wrap(placed.cage, s1, "build/biceps_sculpt.obj", api.WrapConfig(falloff=0.02))
 >>> rest.cage.points, rest.cage.fibre, rest.report["quality"]["after"]["inverted_tets"]
+>>> sim = api.simulate(placed.cage, "sample_data/simulate_arm.json",               # doctest: +SKIP
+...                    api.SimulateConfig(names=["biceps"], duration=0.2), bones=["sample_data/humerus.obj"],
+...                    activations=["sample_data/activation.json"])
+>>> sim.times, sim.muscles["biceps"].points, sim.report["volume_change"]
 
-Each step takes paths or in-memory objects (`Cage`, `ObjMesh`, `ConstraintSet`), a typed config validated when it
+Each step takes paths or in-memory objects (`Cage`, `ObjMesh`, `ConstraintSet`, `Activation`), a typed config validated when it
 is made (`InputError` naming the field), and optional output paths (None: nothing is written; what
 is written goes through the same atomic, non-destructive outputs as the CLI). It returns a result
 dataclass: the objects made, the report as a dict, the files written. Errors are `InputError`
@@ -21,6 +25,7 @@ to the ``muscle_cli`` logger. SI units inside: m, kg, s, Pa.
 from __future__ import annotations
 
 from muscle_cli.errors import ComputeError, InputError
+from muscle_cli.io.activation import Activation, read_activation
 from muscle_cli.io.cage import Cage, read_cage
 from muscle_cli.io.constraints import ConstraintSet, read_constraints
 from muscle_cli.io.meshes import read_surface
@@ -28,10 +33,13 @@ from muscle_cli.io.obj import ObjMesh
 from muscle_cli.workflows.check import CheckConfig, CheckResult, check
 from muscle_cli.workflows.place import PlaceConfig, PlaceResult, place
 from muscle_cli.workflows.sculpt import BrushConfig, SculptResolveConfig, SculptResult, brush, sculpt_resolve
+from muscle_cli.workflows.simulate import MuscleFrames, SimulateConfig, SimulateResult, simulate
 from muscle_cli.workflows.tetra import TetraConfig, TetraResult, tetra
 from muscle_cli.workflows.wrap import WrapConfig, WrapResult, wrap
 
-__all__ = ["tetra", "TetraConfig", "TetraResult", "place", "PlaceConfig", "PlaceResult", "wrap", "WrapConfig",
+__all__ = ["tetra", "TetraConfig", "TetraResult", "place", "PlaceConfig", "PlaceResult", "simulate",
+           "SimulateConfig", "SimulateResult", "MuscleFrames", "Activation", "wrap", "WrapConfig",
            "WrapResult", "brush", "BrushConfig", "sculpt_resolve", "SculptResolveConfig", "SculptResult", "check",
            "CheckConfig", "CheckResult", "Cage", "ObjMesh", "ConstraintSet", "read_cage", "read_surface", "read_constraints",
+           "read_activation",
            "InputError", "ComputeError"]

@@ -29,6 +29,7 @@ import numpy as np
 from muscle_cli.errors import ComputeError, InputError
 from muscle_cli.io.obj import UNITS
 from muscle_cli.workflows.colliders import MUSCLE_COLLIDERS
+from muscle_cli.workflows.common import Collect, bone_arrays, check_cage, is_path
 from muscle_cli.workflows.config import (
     AT_LEAST_1,
     MAX_STEPS,
@@ -38,7 +39,9 @@ from muscle_cli.workflows.config import (
     Range,
     choice,
     count_steps,
+    length,
     number,
+    to_metres,
     validate_fields,
 )
 
@@ -73,9 +76,10 @@ class PlaceConfig:
     ``contact_ramp`` if later, plus ``settle``). settle : s after that, or "auto" (step on until
     at rest, ``settle_tol`` of the bounding-box diagonal, for at most ``settle_max`` s).
     newton, tol : Newton's iterations and tolerance. damping_stiffness (s), damping_mass (1/s) :
-    Rayleigh damping. collision_offset (m), contact_stiffness (N/m), contact_damping (s),
-    contact_ramp (s) : the penalty contact. voxel (m) : the SDFs' voxel (None: from each
-    surface's size). sdf_cache : folder of cached SDFs (None: built in memory, nothing written;
+    Rayleigh damping. collision_offset (None: 1 mm), contact_stiffness (N/m), contact_damping (s),
+    contact_ramp (s) : the penalty contact. voxel : the SDFs' voxel (None: from each surface's
+    size). collision_offset and voxel are lengths in the run's unit (``units``, else the cage's
+    units marker, else m), converted to m once the cage is read. sdf_cache : folder of cached SDFs (None: built in memory, nothing written;
     the CLI passes $XDG_CACHE_HOME/muscle_cli/sdf). muscle_collider : "sdf" or "bvh". name : this
     muscle's name in the constraints (None: the cage file's stem). max_steps : refuse longer runs.
     units : the unit of the mesh files read and written (None: the cage's).
@@ -98,11 +102,11 @@ class PlaceConfig:
     damping_mass: float = number(0.0, NONNEGATIVE)
     mass: str = choice("lumped", MASSES)
     quasistatic: bool = False
-    collision_offset: float = number(0.001, NONNEGATIVE)
+    collision_offset: float | None = length(0.001, NONNEGATIVE)
     contact_stiffness: float = number(2000.0, POSITIVE)
     contact_damping: float = number(0.0, NONNEGATIVE)
     contact_ramp: float = number(0.1, NONNEGATIVE)
-    voxel: float | None = number(None, POSITIVE)
+    voxel: float | None = length(None, POSITIVE)
     sdf_cache: str | Path | None = None
     muscle_collider: str = choice("sdf", MUSCLE_COLLIDERS)
     name: str | None = None
@@ -151,16 +155,6 @@ class PlaceResult:
     warnings: list[str] = field(default_factory=list)
 
 
-class _Collect:
-    """A logger stand-in that keeps the warnings (`warn_outcome` takes a logger)."""
-
-    def __init__(self):
-        self.lines: list[str] = []
-
-    def warning(self, msg: str, *args) -> None:
-        self.lines.append(msg % args if args else msg)
-
-
 def _depth(contact, x, k):
     """(k,) m: depth of each render vertex inside the colliders (0 when outside)."""
     if contact is None:
@@ -173,12 +167,6 @@ def _depth(contact, x, k):
     return d
 
 
-def _is_path(obj) -> bool:
-    import os
-
-    return isinstance(obj, (str, os.PathLike))
-
-
 @dataclass
 class _Run:
     """The pieces of one place run, for the report and the summary."""
@@ -188,6 +176,8 @@ class _Run:
     label: str = "<cage>"
     units: str = "m"
     units_from: str | None = None
+    offset: float = 0.0          # the collision offset, m
+    voxel: float | None = None   # the SDFs' voxel, m (None: from each surface's size)
     cage: Any = None
     name: str = ""
     bc: Any = None
@@ -203,15 +193,6 @@ class _Run:
 
 
 # -- reading --------------------------------------------------------------------------------------
-def _check_cage(cage, label: str) -> None:
-    """`InputError` unless an in-memory cage's arrays are what a cage file read gives."""
-    P, T = cage.points, cage.tets
-    if P.ndim != 2 or P.shape[1] != 3 or len(P) == 0 or not np.isfinite(P).all():
-        raise InputError(f"{label}: points must be a non-empty (n,3) array of finite coordinates in m")
-    if T.ndim != 2 or T.shape[1] != 4 or len(T) == 0 or T.min() < 0 or T.max() >= len(P):
-        raise InputError(f"{label}: tets must be a non-empty (m,4) array of node indices 0 to {len(P) - 1}")
-
-
 def _read_cage(run: _Run, cage) -> None:
     """The cage (a path or a `Cage`), its label for messages and the run's units."""
     from muscle_cli.io.cage import Cage
@@ -220,10 +201,10 @@ def _read_cage(run: _Run, cage) -> None:
     cfg, rep = run.cfg, run.rep
     if isinstance(cage, Cage):
         run.cage, run.label = cage, str(cage.path) if cage.path is not None else "<cage>"
-        _check_cage(cage, run.label)
+        check_cage(cage, run.label)
         run.units = rep["units"] = cfg.units or cage.units
         run.name = cfg.name or (Path(cage.path).stem if cage.path is not None else "muscle")
-    elif not _is_path(cage):
+    elif not is_path(cage):
         raise InputError(f"cage: expected a cage file path or a Cage, got {type(cage).__name__}")
     else:
         run.cage, run.label = read_cage_file(cage, cfg.units), str(cage)
@@ -231,6 +212,7 @@ def _read_cage(run: _Run, cage) -> None:
         rep.input("cage", cage)
         run.name = cfg.name or Path(cage).stem
     run.units_from = None if cfg.units else run.label  # without --units the cage's units are the run's
+    run.offset, run.voxel = to_metres(cfg, "collision_offset", run.units), to_metres(cfg, "voxel", run.units)
 
 
 def _read_constraints(run: _Run, constraints) -> None:
@@ -240,7 +222,7 @@ def _read_constraints(run: _Run, constraints) -> None:
 
     if isinstance(constraints, ConstraintSet):
         cs, where = constraints, str(constraints.path)
-    elif not _is_path(constraints):
+    elif not is_path(constraints):
         raise InputError(f"constraints: expected a constraints JSON path or a ConstraintSet, got "
                          f"{type(constraints).__name__}")
     else:
@@ -274,23 +256,6 @@ def _muscle_surface(c):
     return c.points, boundary_faces(c.tets)
 
 
-def _bone_arrays(bone, i: int):
-    """(name, V (n,3) float64 m, T (t,3) int64) of an in-memory bone, checked as a file read is."""
-    from muscle_cli.geometry.surface import validate_surface
-
-    if not (isinstance(bone, tuple) and len(bone) == 3):
-        raise InputError(f"bones[{i}]: expected a surface path or a (name, V (n,3) m, T (t,3)) tuple")
-    name, V, T = bone
-    V, T = np.ascontiguousarray(V, dtype=np.float64), np.asarray(T)
-    if V.ndim != 2 or V.shape[1] != 3 or T.ndim != 2 or T.shape[1] != 3 or not np.issubdtype(T.dtype, np.integer):
-        raise InputError(f"bone {name}: expected V (n,3) float and T (t,3) int arrays, got {V.shape}, {T.shape}")
-    T = np.ascontiguousarray(T, dtype=np.int64)
-    if len(T) and (T.min() < 0 or T.max() >= len(V)):
-        raise InputError(f"bone {name}: triangles reference vertices outside 0 to {len(V) - 1}")
-    validate_surface(V, T, f"bone {name}")
-    return str(name), V, T
-
-
 def _read_colliders(run: _Run, bones, muscles) -> None:
     """Bones and other muscles (paths or in-memory) and their colliders: a grid SDF per bone and
     (by default) per other muscle; nothing the scene lacks."""
@@ -300,8 +265,8 @@ def _read_colliders(run: _Run, bones, muscles) -> None:
 
     cfg, rep = run.cfg, run.rep
     for i, b in enumerate(bones):
-        if not _is_path(b):
-            run.bone_vt.append(_bone_arrays(b, i))
+        if not is_path(b):
+            run.bone_vt.append(bone_arrays(b, i))
             continue
         m = read_surface(b, run.units, what="bone")
         rep.input(f"bone:{Path(b).name}", b)
@@ -311,11 +276,11 @@ def _read_colliders(run: _Run, bones, muscles) -> None:
             name = Path(m.path).stem if m.path is not None else f"muscle{i + 1}"
             run.muscle_vt.append((name, *_muscle_surface(m)))
             continue
-        if not _is_path(m):
+        if not is_path(m):
             raise InputError(f"muscles[{i}]: expected a cage file path or a Cage, got {type(m).__name__}")
         run.muscle_vt.append((m, *other_surface(Path(m), run.units, run.units_from)))
         rep.input(f"muscle:{Path(m).name}", m)
-    run.built = placement_colliders(run.bone_vt, run.muscle_vt, offset=cfg.collision_offset, voxel=cfg.voxel,
+    run.built = placement_colliders(run.bone_vt, run.muscle_vt, offset=run.offset, voxel=run.voxel,
                                     cache=Path(cfg.sdf_cache) if cfg.sdf_cache else None,
                                     muscle_collider=cfg.muscle_collider)
     for c in run.built.components:
@@ -351,7 +316,7 @@ def _model(run: _Run, renders: bool) -> None:
         run.attached = hard[cage.tets[etet]].any(axis=1)
     if run.built.colliders:
         exclude = [None] * len(run.bone_vt) + [run.attached] * len(run.muscle_vt)
-        run.contact = ContactTerm(cage.tets, etet, ew, run.built.colliders, cfg.collision_offset,
+        run.contact = ContactTerm(cage.tets, etet, ew, run.built.colliders, run.offset,
                                   cfg.contact_stiffness, damping=cfg.contact_damping, h=cfg.dt, names=run.built.names,
                                   ramp=cfg.contact_ramp, x0=cage.points, exclude=exclude)
         terms.append(run.contact)
@@ -468,9 +433,9 @@ def _declare(cage, constraints, bones, muscles, output, render_out, report, prev
     from muscle_cli.io.atomic import Outputs
     from muscle_cli.io.cage import render_sidecar
 
-    cage_file = cage if _is_path(cage) else getattr(cage, "path", None)
-    files = [cage_file] + [constraints if _is_path(constraints) else getattr(constraints, "path", None)]
-    files += [b for b in bones if _is_path(b)] + [m if _is_path(m) else getattr(m, "path", None) for m in muscles]
+    cage_file = cage if is_path(cage) else getattr(cage, "path", None)
+    files = [cage_file] + [constraints if is_path(constraints) else getattr(constraints, "path", None)]
+    files += [b for b in bones if is_path(b)] + [m if is_path(m) else getattr(m, "path", None) for m in muscles]
     inputs = [str(p) for p in files if p is not None]
     if cage_file is not None:
         inputs.append(str(render_sidecar(cage_file)))
@@ -508,11 +473,11 @@ def _write(outs, paths: dict, run: _Run, placed) -> None:
         run.rep.component("preview")
 
 
-def _options_report(cfg: PlaceConfig, solver) -> dict:
+def _options_report(cfg: PlaceConfig, solver, offset_m: float) -> dict:
     return {"material": cfg.material, "youngs_pa": cfg.youngs, "poisson": cfg.poisson, "density": cfg.density,
             "dt_s": cfg.dt, "newton": cfg.newton, "damping_stiffness_s": cfg.damping_stiffness,
             "damping_mass_per_s": cfg.damping_mass, "mass": cfg.mass, "quasistatic": cfg.quasistatic,
-            "collision_offset_m": cfg.collision_offset, "muscle_collider": cfg.muscle_collider,
+            "collision_offset_m": offset_m, "muscle_collider": cfg.muscle_collider,
             "contact_stiffness_n_per_m": cfg.contact_stiffness, "contact_damping_s": cfg.contact_damping,
             "contact_ramp_s": cfg.contact_ramp, "settle": cfg.settle, "settle_max_s": cfg.settle_max,
             "settle_tol": cfg.settle_tol, "linear_solver": solver.solver.method}
@@ -541,7 +506,7 @@ def _fill_report(run: _Run, stats: list, written: list) -> None:
                     "soft_nodes": int(len(bc.soft_nodes)), "sliding_nodes": int(len(bc.slide_nodes)),
                     "constraints": bc.summary, "colliders": cnames, "sdf": run.built.sdf,
                     "attached_render_vertices": int(run.attached.sum())}
-    rep["options"] = _options_report(run.cfg, run.solver)
+    rep["options"] = _options_report(run.cfg, run.solver, run.offset)
     rep.data.update(run_figures(stats, f["steps"], f["run_s"], run.cfg.error_estimate))
     rep["simulated_time_s"] = run.solver.t
     # at rest at the end? (SettleWatch states the criterion)
@@ -585,7 +550,7 @@ def _warnings(run: _Run, unconverged: list, inverted: int) -> list[str]:
     """The warnings about a run that was written (`PlaceResult.warnings`)."""
     from muscle_cli.fem.integrate import warn_outcome
 
-    out = _Collect()
+    out = Collect()
     warn_outcome(out, unconverged, run.fig["steps"], inverted)
     rest = run.fig["rest"]
     if not rest["settled"]:
