@@ -1110,9 +1110,13 @@ def generate(outdir, log=print):
          "select": {"sphere": s_borig}},
         {"name": "brachialis_insertion", "muscle": "brachialis", "type": "hard", "bone": "forearm",
          "select": {"sphere": s_bins}},
+        # The brachialis glides on the humerus: its nodes within 5 mm of it. Placement pushes the
+        # render surface 1 mm off the humerus (the offset hull) and the cage encloses the render
+        # surface, so on the placed brachialis the closest node is 3.05 mm off (measured): 89 nodes
+        # in 5 mm, none in 3 (206 and 127 on the unplaced template).
         {"name": "brachialis_glide", "muscle": "brachialis", "type": "sliding",
          "select": {"all": [
-             {"near": {"mesh": "humerus.obj", "distance": 0.003}},
+             {"near": {"mesh": "humerus.obj", "distance": 0.005}},
              {"box": {"min": [-1.0, -1.0, f6(z_bot + 0.02)], "max": [1.0, 1.0, f6(z_top - 0.015)]}},
          ]},
          "surface": "humerus.obj", "stiffness": 5000.0},

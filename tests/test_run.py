@@ -218,6 +218,25 @@ def test_arm_yaml_is_the_papers_workflow(cli, monkeypatch):
         assert flag in cmds[8]
 
 
+def test_make_demo_runs_every_step(tmp_path, monkeypatch):
+    """`make demo` (pipelines/arm.yaml) runs to its end: every step exits 0 and the contraction is
+    written. Its simulate step once failed with exit 2 for several sessions while every test passed
+    (the brachialis' sliding selector picked no node of the placed cage), since only --dry-run was
+    tested. About 60 s on 2 cores (each step is its own process), in the fast suite on purpose:
+    it is the README's first command."""
+    monkeypatch.chdir(ROOT)
+    env = {**os.environ, "XDG_CACHE_HOME": str(tmp_path / "xdg")}
+    out = tmp_path / "arm"
+    p = subprocess.run([sys.executable, "-m", "muscle_cli", "run", "pipelines/arm.yaml", "-q", "--set",
+                        f"vars.out={out}"], env=env, capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr[-2000:]
+    rep = json.loads((out / "sim" / "report.json").read_text())
+    assert rep["steps"] == 100 and rep["inverted_tets"] == 0
+    # the sliding constraint holds nodes of the placed brachialis (none before the 5 mm selector)
+    glide = [c for c in rep["scene"]["constraints"] if c["name"] == "brachialis_glide"]
+    assert glide and glide[0]["nodes"] > 0
+
+
 def test_arm_bodyparts3d_yaml_places_the_muscles_against_each_other(cli, monkeypatch):
     """pipelines/arm_bodyparts3d.yaml (make demo-real), as --dry-run shows it: each muscle placed
     against its bones and the muscles placed before it, every placement and the contraction with
