@@ -200,6 +200,26 @@ def test_every_float_option_refuses_non_finite(cli, command, option, value):
     assert f"Invalid value for '{option}': '{value}' is not a finite number; expected a finite number" in line
 
 
+def _nonnegative_float_options():
+    return [(c, p) for c, p in float_options() if p.type.min is not None and p.type.min >= 0]
+
+
+@pytest.mark.parametrize("command, option", [(c, p.opts[-1]) for c, p in _nonnegative_float_options()],
+                         ids=[f"{c}{p.opts[-1]}" for c, p in _nonnegative_float_options()])
+def test_every_nonnegative_float_option_refuses_a_negative_value(cli, command, option):
+    # the third bad value: -1 for every option whose range starts at 0 or above (lengths,
+    # moduli, times, tolerances, damping), one line naming the option and its range, exit 2
+    r = cli(command, option, "-1")
+    assert r.code == 2
+    line = one_line(r, command)
+    assert f"Invalid value for '{option}': -1" in line and "is not in the range" in line, line
+
+
+def test_most_float_options_have_a_lower_bound():
+    # a bound dropped from a config field would silently take the option out of the test above
+    assert len(_nonnegative_float_options()) >= 35
+
+
 @pytest.mark.parametrize("args, msg", [
     (("sculpt-resolve", SAMPLE / "biceps.obj", SAMPLE / "biceps.obj", "--collider", SAMPLE / "humerus.obj",
       "--offset", "nan"), "'--offset': 'nan' is not a finite number; expected a finite number in the range x>=0"),
