@@ -29,7 +29,9 @@ from muscle_cli.io.units import (
     suggest_units,
 )
 
-REAL = Path(os.environ.get("MUSCLE_REAL_DATA", "/work/shared/real/bodyparts3d"))
+# the BodyParts3D meshes ship in sample_data/bodyparts3d (MUSCLE_REAL_DATA points elsewhere); the
+# default was a path outside the repository, so on a machine without it the test skipped silently
+REAL = Path(os.environ.get("MUSCLE_REAL_DATA", str(SAMPLE / "bodyparts3d")))
 HUMERUS_STL = REAL / "FMA23130.stl"   # right humerus, STL in mm, 307.5 mm along z
 TET = np.array([[0, 1, 2, 3], [1, 2, 3, 4]])
 X = np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.0, 0.1, 0.0], [0.0, 0.0, 0.1], [0.1, 0.1, 0.1]])
