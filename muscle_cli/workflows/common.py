@@ -5,6 +5,7 @@ warnings about an outcome (a result carries them; the CLI prints them after its 
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 import numpy as np
 
@@ -14,6 +15,41 @@ from muscle_cli.errors import InputError
 def is_path(obj) -> bool:
     """Whether ``obj`` names a file (a str or an os.PathLike), as opposed to an in-memory object."""
     return isinstance(obj, (str, os.PathLike))
+
+
+def input_file(obj) -> Path | None:
+    """The file an input is (a path) or came from (an in-memory object's ``path``), if any."""
+    return Path(obj) if is_path(obj) else getattr(obj, "path", None)
+
+
+def surface_input(s, units: str, name: str, what: str = "surface", closed: bool = False):
+    """(ObjMesh, label) of a path read in ``units`` (``what`` it is, for messages) or an `ObjMesh`
+    checked as a file read is; ``name`` is the argument, for an object of another kind."""
+    from muscle_cli.geometry.surface import validate_surface
+    from muscle_cli.io.meshes import read_surface
+    from muscle_cli.io.obj import ObjMesh
+
+    if isinstance(s, ObjMesh):
+        label = str(s.path) if s.path is not None else f"<{name}>"
+        validate_surface(s.vertices, s.triangles, label, closed=closed, face_of_triangle=s.triangle_face)
+        return s, label
+    if not is_path(s):
+        raise InputError(f"{name}: expected a surface path or an ObjMesh, got {type(s).__name__}")
+    return read_surface(s, units, closed=closed, what=what), str(s)
+
+
+def cage_outputs(outs, output, report, preview) -> dict:
+    """Declare a cage-writing step's outputs on ``outs`` (`muscle_cli.io.atomic.Outputs`): the VTU
+    (``--output``, which must be .vtu), its render sidecar, ``--report`` and ``--preview``; returns
+    {"vtu", "side", "report", "preview"} (None where not asked for)."""
+    from muscle_cli.io.cage import render_sidecar
+
+    vtu = outs.add(output, "--output")
+    paths = {"vtu": vtu, "side": outs.add(render_sidecar(vtu), "--output (render sidecar)") if vtu else None,
+             "report": outs.add(report, "--report"), "preview": outs.add(preview, "--preview")}
+    if vtu is not None and vtu.suffix.lower() != ".vtu":
+        raise InputError(f"--output {vtu}: expected a .vtu file")
+    return paths
 
 
 def check_cage(cage, label: str) -> None:

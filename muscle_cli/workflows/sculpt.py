@@ -9,7 +9,6 @@ files written. The numerics are `muscle_cli.geometry.brush` and `muscle_cli.geom
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -18,6 +17,7 @@ import numpy as np
 
 from muscle_cli.errors import InputError
 from muscle_cli.io.obj import UNITS
+from muscle_cli.workflows.common import is_path, surface_input
 from muscle_cli.workflows.config import NONNEGATIVE, POSITIVE, Range, choice, number, validate_fields
 
 
@@ -71,26 +71,6 @@ class SculptResult:
     summary: str = ""
 
 
-def _is_path(obj) -> bool:
-    return isinstance(obj, (str, os.PathLike))
-
-
-def _surface(s, units: str, name: str, what: str = "surface", closed: bool = False):
-    """(ObjMesh, label) of a path read in ``units`` (``what`` it is, for messages) or an `ObjMesh`
-    checked as a file read is; ``name`` is the argument, for an object of another kind."""
-    from muscle_cli.geometry.surface import validate_surface
-    from muscle_cli.io.meshes import read_surface
-    from muscle_cli.io.obj import ObjMesh
-
-    if isinstance(s, ObjMesh):
-        label = str(s.path) if s.path is not None else f"<{name}>"
-        validate_surface(s.vertices, s.triangles, label, closed=closed, face_of_triangle=s.triangle_face)
-        return s, label
-    if not _is_path(s):
-        raise InputError(f"{name}: expected a surface path or an ObjMesh, got {type(s).__name__}")
-    return read_surface(s, units, closed=closed, what=what), str(s)
-
-
 def _publish(outs, out, out_rep, rep, mesh, V, units: str) -> tuple[dict, list]:
     """Write the sculpted surface and the report (each if asked); (report dict, files written)."""
     import json
@@ -126,14 +106,14 @@ def brush(surface, config: BrushConfig, *, output=None, report=None, overwrite: 
     s = units_scale(units)
     c = vector(cfg.center, "--center") * s
     d = "normal" if _is_normal(cfg.direction) else vector(cfg.direction, "--direction")
-    outs = Outputs(overwrite=overwrite, inputs=[surface] if _is_path(surface) else [])
+    outs = Outputs(overwrite=overwrite, inputs=[surface] if is_path(surface) else [])
     out = outs.add(output)
     out_rep = outs.add(report, option="--report")
-    mesh, _ = _surface(surface, units, "surface")
+    mesh, _ = surface_input(surface, units, "surface")
     V2 = displace(mesh.vertices, mesh.triangles, c, cfg.radius * s, cfg.amount * s, d, cfg.falloff)
     moved = np.any(V2 != mesh.vertices, axis=1)
     rep = Report("brush", units)
-    if _is_path(surface):
+    if is_path(surface):
         rep.input("surface", surface)
     rep["moved_vertices"] = int(moved.sum())
     rep["max_displacement_m"] = float(np.max(np.linalg.norm(V2 - mesh.vertices, axis=1))) if len(V2) else 0.0
@@ -163,8 +143,8 @@ def _colliders(colliders, units: str, rep) -> tuple[list, list]:
 
     bvhs, labels = [], []
     for i, c in enumerate(colliders):
-        m, label = _surface(c, units, f"colliders[{i}]", "collider", closed=True)
-        if _is_path(c):
+        m, label = surface_input(c, units, f"colliders[{i}]", "collider", closed=True)
+        if is_path(c):
             rep.input(f"collider:{c}", c)
         bvhs.append(BVH.build(m.vertices, m.triangles))
         labels.append(label)
@@ -192,14 +172,14 @@ def sculpt_resolve(before, after, colliders, config: SculptResolveConfig | None 
     cfg = config if config is not None else SculptResolveConfig()
     units = cfg.units or "m"  # surfaces carry no units marker: metres unless told
     colliders = list(colliders)
-    outs = Outputs(overwrite=overwrite, inputs=[p for p in (before, after, *colliders) if _is_path(p)])
+    outs = Outputs(overwrite=overwrite, inputs=[p for p in (before, after, *colliders) if is_path(p)])
     out = outs.add(output)
     out_rep = outs.add(report, option="--report")
-    (s1, l1), (s2, l2) = _surface(before, units, "before"), _surface(after, units, "after")
+    (s1, l1), (s2, l2) = surface_input(before, units, "before"), surface_input(after, units, "after")
     check_same_mesh(s1, s2, l1, l2)
     rep = Report("sculpt-resolve", units)
     for role, p in (("before", before), ("after", after)):
-        if _is_path(p):
+        if is_path(p):
             rep.input(role, p)
     bvhs, names = _colliders(colliders, units, rep)
     rep.component("bvh")

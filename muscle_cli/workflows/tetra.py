@@ -21,6 +21,7 @@ import numpy as np
 
 from muscle_cli.errors import ComputeError, InputError
 from muscle_cli.io.obj import UNITS
+from muscle_cli.workflows.common import cage_outputs, input_file
 from muscle_cli.workflows.config import (
     MAX_TETS,
     POSITIVE,
@@ -534,25 +535,14 @@ def _write(outs, paths: dict, run: _Run, cage, lap, t0: float) -> list:
     return [p for p in (paths["vtu"], paths["side"], paths["preview"]) if p is not None]
 
 
-def _file(obj) -> Path | None:
-    """The file an input is (a path) or came from (an in-memory mesh's ``path``), if any."""
-    return Path(obj) if isinstance(obj, (str, Path)) else getattr(obj, "path", None)
-
-
 def _declare(surface, render, sels, output, report, preview, overwrite: bool):
     """Every output checked up front (`muscle_cli.io.atomic.Outputs`); returns (outs, paths)."""
     from muscle_cli.io.atomic import Outputs
-    from muscle_cli.io.cage import render_sidecar
     from muscle_cli.io.constraints import selector_files
 
-    inputs = [p for p in (_file(surface), _file(render)) if p is not None]
+    inputs = [p for p in (input_file(surface), input_file(render)) if p is not None]
     outs = Outputs(overwrite=overwrite, inputs=inputs + [f for s, _ in sels for f in selector_files(s)])
-    vtu = outs.add(output, "--output")
-    paths = {"vtu": vtu, "side": outs.add(render_sidecar(vtu), "--output (render sidecar)") if vtu else None,
-             "report": outs.add(report, "--report"), "preview": outs.add(preview, "--preview")}
-    if vtu is not None and vtu.suffix.lower() != ".vtu":
-        raise InputError(f"--output {vtu}: expected a .vtu file")
-    return outs, paths
+    return outs, cage_outputs(outs, output, report, preview)
 
 
 def tetra(surface, config: TetraConfig | None = None, *, render=None, output=None, report=None, preview=None,
@@ -582,7 +572,7 @@ def tetra(surface, config: TetraConfig | None = None, *, render=None, output=Non
     if isinstance(surface, str):
         surface = Path(surface)
     outs, paths = _declare(surface, render, sels, output, report, preview, overwrite)
-    run = _Run(cfg, str(_file(surface) or "<surface>"))
+    run = _Run(cfg, str(input_file(surface) or "<surface>"))
     with outs:
         t0 = _read(run, surface, render, lap, time.perf_counter())
         t0 = _mesh(run, lap, timings, t0)

@@ -14,7 +14,6 @@ from __future__ import annotations
 import json
 import logging
 import math
-import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,6 +23,7 @@ import numpy as np
 
 from muscle_cli.errors import ComputeError, InputError
 from muscle_cli.io.obj import UNITS
+from muscle_cli.workflows.common import cage_outputs, check_cage, input_file, is_path, surface_input
 from muscle_cli.workflows.config import Range, choice, number, validate_fields
 
 log = logging.getLogger("muscle_cli")
@@ -117,15 +117,6 @@ class _Run:
         self.warnings.append(msg % args)
 
 
-def _is_path(obj) -> bool:
-    return isinstance(obj, (str, os.PathLike))
-
-
-def _file(obj) -> Path | None:
-    """The file an input is (a path) or came from (an in-memory object's ``path``), if any."""
-    return Path(obj) if _is_path(obj) else getattr(obj, "path", None)
-
-
 # -- reading --------------------------------------------------------------------------------------
 def _declare(cage, s1, s2, output, report, preview, overwrite: bool):
     """Every output checked up front (`muscle_cli.io.atomic.Outputs`); returns (outs, paths)."""
@@ -133,26 +124,12 @@ def _declare(cage, s1, s2, output, report, preview, overwrite: bool):
     from muscle_cli.io.cage import render_sidecar
     from muscle_cli.io.meshes import CAGE_FORMATS, check_suffix
 
-    if _is_path(cage):
+    if is_path(cage):
         check_suffix(cage, CAGE_FORMATS, "tet cage")
-    cage_file = _file(cage)
-    inputs = [cage_file, render_sidecar(cage_file) if cage_file is not None else None, _file(s1), _file(s2)]
+    cage_file = input_file(cage)
+    inputs = [cage_file, render_sidecar(cage_file) if cage_file is not None else None, input_file(s1), input_file(s2)]
     outs = Outputs(overwrite=overwrite, inputs=[str(p) for p in inputs if p is not None])
-    vtu = outs.add(output, "--output")
-    paths = {"vtu": vtu, "side": outs.add(render_sidecar(vtu), "--output (render sidecar)") if vtu else None,
-             "report": outs.add(report, "--report"), "preview": outs.add(preview, "--preview")}
-    if vtu is not None and vtu.suffix.lower() != ".vtu":
-        raise InputError(f"--output {vtu}: expected a .vtu file")
-    return outs, paths
-
-
-def _check_cage(cage, label: str) -> None:
-    """`InputError` unless an in-memory cage's arrays are what a cage file read gives."""
-    P, T = cage.points, cage.tets
-    if P.ndim != 2 or P.shape[1] != 3 or len(P) == 0 or not np.isfinite(P).all():
-        raise InputError(f"{label}: points must be a non-empty (n,3) array of finite coordinates in m")
-    if T.ndim != 2 or T.shape[1] != 4 or len(T) == 0 or T.min() < 0 or T.max() >= len(P):
-        raise InputError(f"{label}: tets must be a non-empty (m,4) array of node indices 0 to {len(P) - 1}")
+    return outs, cage_outputs(outs, output, report, preview)
 
 
 def _read_cage(run: _Run, cage) -> None:
@@ -162,30 +139,14 @@ def _read_cage(run: _Run, cage) -> None:
     if isinstance(cage, Cage):
         run.cage, run.cage_file = cage, cage.path
         run.label = str(cage.path) if cage.path is not None else "<cage>"
-        _check_cage(cage, run.label)
+        check_cage(cage, run.label)
         run.units = run.cfg.units or cage.units
-    elif not _is_path(cage):
+    elif not is_path(cage):
         raise InputError(f"cage: expected a cage file path or a Cage, got {type(cage).__name__}")
     else:
         run.cage, run.cage_file, run.label = read_cage_file(cage, run.cfg.units), Path(cage), str(cage)
         run.units = run.cage.units  # --units, else the cage's own units marker, else m
     run.rep["units"] = run.units
-
-
-def _read_surface(s, name: str, option: str, units: str):
-    """(ObjMesh, label) of S1 or S2: a path read in ``units``, or an `ObjMesh` (m) checked as a
-    file read is (open surfaces allowed)."""
-    from muscle_cli.geometry.surface import validate_surface
-    from muscle_cli.io.meshes import read_surface
-    from muscle_cli.io.obj import ObjMesh
-
-    if isinstance(s, ObjMesh):
-        label = str(s.path) if s.path is not None else f"<{name}>"
-        validate_surface(s.vertices, s.triangles, label, closed=False, face_of_triangle=s.triangle_face)
-        return s, label
-    if not _is_path(s):
-        raise InputError(f"{name}: expected a surface path or an ObjMesh, got {type(s).__name__}")
-    return read_surface(s, units, closed=False, what=f"surface ({option})"), str(s)
 
 
 def _read(run: _Run, cage, s1, s2) -> None:
@@ -194,8 +155,8 @@ def _read(run: _Run, cage, s1, s2) -> None:
     from muscle_cli.io.meshes import check_same_mesh
 
     _read_cage(run, cage)
-    run.s1, run.s1_label = _read_surface(s1, "s1", "--from", run.units)
-    run.s2, run.s2_label = _read_surface(s2, "s2", "--to", run.units)
+    run.s1, run.s1_label = surface_input(s1, run.units, "s1", "surface (--from)")
+    run.s2, run.s2_label = surface_input(s2, run.units, "s2", "surface (--to)")
     check_same_mesh(run.s1, run.s2, run.s1_label, run.s2_label, "--from before, --to after the sculpt")
     render, n1 = run.cage.render, len(run.s1.vertices)
     if render is not None and len(render.vertices) != n1:
@@ -309,12 +270,12 @@ def _report_inputs(rep, run: _Run, cage, s1, s2, written: list, preview: bool) -
     """The report's inputs (those given as paths), outputs and components."""
     from muscle_cli.io.cage import render_sidecar
 
-    if _is_path(cage):
+    if is_path(cage):
         rep.input("cage", cage)
         if run.cage.render is not None:
             rep.input("cage_render", render_sidecar(cage))
     for role, s in (("from", s1), ("to", s2)):
-        if _is_path(s):
+        if is_path(s):
             rep.input(role, s)
     for p in written:
         rep.output(p)
